@@ -1,0 +1,143 @@
+"""Stamp-driven signal filters: a first-order low-pass and a high-frequency content detector.
+
+Both take the sample time as an argument (``stamp_ns``) and never read a clock, so the same
+sequence of samples always gives the same outputs. A sample whose stamp does not advance, or whose
+value is not finite, changes nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+_NS_PER_S = 1_000_000_000
+
+
+def _finite_float(value: object) -> float | None:
+    """Return ``value`` as a finite float, or None when it is not a finite number."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        result = float(value)
+    except OverflowError:  # an int too large for a float
+        return None
+    return result if math.isfinite(result) else None
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        msg = f"{name} must be finite and > 0, got {value!r}"
+        raise ValueError(msg)
+
+
+class LowPassFilter:
+    """First-order low-pass filter with a corner frequency, for irregularly spaced samples.
+
+    ``alpha = 1 - exp(-dt * 2 * pi * cutoff_hz)`` with ``dt`` from the stamps; the first finite
+    sample initialises the output. A sample with ``dt <= 0`` or a non-finite value returns the
+    last output unchanged (``initial`` before any sample was accepted).
+    """
+
+    __slots__ = ("_cutoff_hz", "_output", "_stamp_ns")
+
+    def __init__(self, cutoff_hz: float, initial: float = 0.0) -> None:
+        _positive("cutoff_hz", cutoff_hz)
+        self._cutoff_hz = cutoff_hz
+        self._output = initial
+        self._stamp_ns: int | None = None
+
+    @property
+    def output(self) -> float:
+        """The last output."""
+        return self._output
+
+    @property
+    def cutoff_hz(self) -> float:
+        """The corner frequency in Hz."""
+        return self._cutoff_hz
+
+    def alpha(self, dt_s: float) -> float:
+        """Return the smoothing factor for a step of ``dt_s`` seconds."""
+        return 1.0 - math.exp(-dt_s * 2.0 * math.pi * self._cutoff_hz)
+
+    def update(self, value: float, stamp_ns: int) -> float:
+        """Feed one sample and return the filtered value."""
+        x = _finite_float(value)
+        if x is None:
+            return self._output
+        if self._stamp_ns is None:
+            self._output = x
+            self._stamp_ns = stamp_ns
+            return x
+        dt_s = (stamp_ns - self._stamp_ns) / _NS_PER_S
+        if dt_s <= 0:
+            return self._output
+        self._output += self.alpha(dt_s) * (x - self._output)
+        self._stamp_ns = stamp_ns
+        return self._output
+
+    def reset(self, initial: float = 0.0) -> None:
+        """Forget every sample."""
+        self._output = initial
+        self._stamp_ns = None
+
+
+class HighFrequencyDetector:
+    """Flags a signal whose content above ``cutoff_hz`` is too strong.
+
+    Each sample is split by a :class:`LowPassFilter`; the remainder ``x - lowpass(x)`` is the
+    high-pass part. Its square, integrated over the sample intervals of the last ``window_ms``
+    and divided by the whole window, is a mean square; the signal is flagged while that exceeds
+    ``rms_threshold ** 2``. Dividing by the whole window (not by the span seen so far) means a
+    single step decays out instead of being flagged at start-up, while a sustained oscillation
+    fills the window and is flagged.
+    """
+
+    __slots__ = ("_energy", "_flagged", "_lowpass", "_stamp_ns", "_threshold_sq", "_window_ns")
+
+    def __init__(self, cutoff_hz: float, window_ms: float, rms_threshold: float) -> None:
+        _positive("window_ms", window_ms)
+        _positive("rms_threshold", rms_threshold)
+        self._lowpass = LowPassFilter(cutoff_hz)
+        self._window_ns = round(window_ms * 1_000_000)
+        self._threshold_sq = rms_threshold * rms_threshold
+        self._energy: deque[tuple[int, float]] = deque()
+        self._stamp_ns: int | None = None
+        self._flagged = False
+
+    @property
+    def flagged(self) -> bool:
+        """Whether the last accepted sample left the signal flagged."""
+        return self._flagged
+
+    def mean_square(self) -> float:
+        """The current windowed mean square of the high-pass part."""
+        return sum(e for _, e in self._energy) * _NS_PER_S / self._window_ns
+
+    def update(self, value: float, stamp_ns: int) -> bool:
+        """Feed one sample; return whether the signal is flagged."""
+        x = _finite_float(value)
+        if x is None:
+            return self._flagged
+        if self._stamp_ns is None:
+            self._lowpass.update(x, stamp_ns)
+            self._stamp_ns = stamp_ns
+            return self._flagged
+        dt_ns = stamp_ns - self._stamp_ns
+        if dt_ns <= 0:
+            return self._flagged
+        high = x - self._lowpass.update(x, stamp_ns)
+        self._stamp_ns = stamp_ns
+        # A gap longer than the window contributes one window at most.
+        self._energy.append((stamp_ns, high * high * min(dt_ns, self._window_ns) / _NS_PER_S))
+        while self._energy[0][0] <= stamp_ns - self._window_ns:
+            self._energy.popleft()
+        self._flagged = self.mean_square() > self._threshold_sq
+        return self._flagged
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self._lowpass.reset()
+        self._energy.clear()
+        self._stamp_ns = None
+        self._flagged = False
