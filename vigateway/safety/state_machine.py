@@ -4,7 +4,9 @@ Ported from the Autoware.Auto vehicle interface (``SafetyStateMachine``), with i
 
 1. While ``|v| > gear_shift_velocity_threshold_mps`` a gear change is removed
    (REMOVE_GEAR_COMMAND) unless it is between Drive and Low.
-2. Wipers LOW/HIGH force the headlights on (WIPERS_ON_HEADLIGHTS_ON).
+2. Wipers LOW/HIGH force the headlights on (WIPERS_ON_HEADLIGHTS_ON): a state command that
+   runs the wipers, or that turns the lamps off while the vehicle reports its wipers running,
+   commands the headlights ON.
 3. Every control field is clamped to its configured range; a non-finite value is replaced by the
    field's safe value (see ``_FIELDS``) and reported as CLAMP_PAST_THRESHOLD.
 4. A clamp that moves a value by ``threshold`` or more raises CLAMP_PAST_THRESHOLD.
@@ -173,12 +175,15 @@ _COMMAND_ENUMS: dict[str, type[IntEnum]] = {
     "gear": Gear,
     "mode": Mode,
 }
+_REPORT_ENUMS: dict[str, type[IntEnum]] = {
+    "blinker": Blinker,
+    "headlight": Headlight,
+    "wiper": Wiper,
+    "gear": Gear,
+    "mode": ReportedMode,
+}
 _REPORT_VALUES: dict[str, frozenset[int]] = {
-    "blinker": frozenset(Blinker) - {Blinker.NO_COMMAND},
-    "headlight": frozenset(Headlight) - {Headlight.NO_COMMAND},
-    "wiper": frozenset(Wiper) - {Wiper.NO_COMMAND},
-    "gear": frozenset(Gear) - {Gear.NO_COMMAND},
-    "mode": frozenset(ReportedMode),
+    **{name: frozenset(enum) - {0} for name, enum in _REPORT_ENUMS.items()},
     "fuel": frozenset(range(101)),
 }
 _FLAGS = ("hand_brake", "horn")
@@ -485,11 +490,12 @@ class SafetyStateMachine:
             return None
         if state.headlight in (Headlight.ON, Headlight.HIGH):
             return None
-        if state.headlight == Headlight.NO_COMMAND and self._state.headlight in (
-            Headlight.ON,
-            Headlight.HIGH,
+        if (
+            state.headlight == Headlight.NO_COMMAND
+            and state.wiper == Wiper.NO_COMMAND
+            and self._state.headlight in (Headlight.ON, Headlight.HIGH)
         ):
-            return None
+            return None  # nothing asked of wipers or lamps, and the lamps are already on
         return Headlight.ON
 
     def _moving(self) -> bool:
@@ -515,7 +521,7 @@ class SafetyStateMachine:
         velocity = self._odometry.velocity_mps
         if accel * velocity > 0:
             return gear
-        v_next = velocity + accel * self._config.time_step_s
+        v_next = velocity + accel * self._config.time_step_ms / 1000.0
         if velocity != 0 and velocity * v_next >= 0:
             return gear
         return Gear.DRIVE if accel > 0 else Gear.REVERSE
@@ -567,7 +573,8 @@ class SafetyStateMachine:
         for name in _REPORT_VALUES:
             raw = getattr(report, name)
             if _valid_report_value(name, raw):
-                values[name] = raw
+                enum = _REPORT_ENUMS.get(name)
+                values[name] = raw if enum is None else enum(raw)
             else:
                 values[name] = getattr(self._state, name)
                 self._add(StateMachineReport.BAD_STATE, name, raw, values[name])

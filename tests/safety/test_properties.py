@@ -1,0 +1,235 @@
+"""Invariants of the safety core, for any sequence of commands and reports of any value."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
+
+from vigateway.messages import (
+    AckermannControlCommand,
+    AckermannLateralCommand,
+    Gear,
+    Headlight,
+    HighLevelControlCommand,
+    LongitudinalCommand,
+    RawControlCommand,
+    VehicleControlCommand,
+    VehicleOdometry,
+    VehicleStateCommand,
+    VehicleStateReport,
+    Wiper,
+)
+from vigateway.safety import (
+    Limits,
+    SafetyStateMachine,
+    StateMachineConfig,
+    StateMachineReport,
+)
+
+CFG = StateMachineConfig()
+MS = 1_000_000
+
+# Any float, with the awkward ones made likely.
+floats = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([math.nan, math.inf, -math.inf, -0.0, 0.0, 1e308, -1e308, 5e-324]),
+)
+ints = st.one_of(st.integers(), st.integers(-3, 20))
+stamps = st.integers(0, 10**12)
+
+vcc = st.builds(VehicleControlCommand, stamps, floats, floats, floats, floats)
+ackermann = st.builds(
+    AckermannControlCommand,
+    stamps,
+    st.builds(AckermannLateralCommand, stamps, floats, floats),
+    st.builds(LongitudinalCommand, stamps, floats, floats, floats),
+)
+raw = st.builds(RawControlCommand, stamps, ints, ints, ints, ints)
+high_level = st.builds(HighLevelControlCommand, stamps, floats, floats)
+controls = st.one_of(vcc, ackermann, raw, high_level)
+states = st.builds(
+    VehicleStateCommand, stamps, ints, ints, ints, ints, ints, st.booleans(), st.booleans()
+)
+reports = st.builds(
+    VehicleStateReport, stamps, ints, ints, ints, ints, ints, ints, st.booleans(), st.booleans()
+)
+odometry = st.builds(VehicleOdometry, stamps, floats, floats, floats)
+
+
+@dataclass
+class Command:
+    control: object
+    state: VehicleStateCommand | None
+
+
+@dataclass
+class Report:
+    odometry: VehicleOdometry | None
+    state: VehicleStateReport | None
+
+
+steps = st.lists(
+    st.one_of(
+        st.builds(Command, controls, st.none() | states),
+        st.builds(Report, st.none() | odometry, st.none() | reports),
+    ),
+    max_size=40,
+)
+
+
+def within(lim: Limits, value: float) -> bool:
+    return math.isfinite(value) and lim.min <= value <= lim.max
+
+
+def check_control(out: object) -> None:
+    match out:
+        case VehicleControlCommand():
+            assert within(CFG.accel_limits, out.long_accel_mps2)
+            assert within(CFG.speed_limits, out.velocity_mps)
+            assert within(CFG.front_wheel_limits, out.front_wheel_angle_rad)
+            assert within(CFG.rear_wheel_limits, out.rear_wheel_angle_rad)
+        case AckermannControlCommand():
+            assert within(CFG.front_wheel_limits, out.lateral.steering_tire_angle)
+            assert within(CFG.steer_rate_limits, out.lateral.steering_tire_rotation_rate)
+            assert within(CFG.speed_limits, out.longitudinal.speed)
+            assert within(CFG.accel_limits, out.longitudinal.acceleration)
+            assert within(CFG.jerk_limits, out.longitudinal.jerk)
+        case RawControlCommand():
+            for name, lim in (
+                ("throttle", CFG.raw_throttle_limits),
+                ("brake", CFG.raw_brake_limits),
+                ("front_steer", CFG.raw_steer_limits),
+                ("rear_steer", CFG.raw_steer_limits),
+            ):
+                value = getattr(out, name)
+                assert type(value) is int
+                assert within(lim, value)
+        case HighLevelControlCommand():
+            assert within(CFG.speed_limits, out.velocity_mps)
+            assert within(CFG.curvature_limits, out.curvature)
+        case _:
+            raise AssertionError(out)
+
+
+RUNNING = (Wiper.LOW, Wiper.HIGH)
+FORWARD = (Gear.DRIVE, Gear.LOW)
+
+
+@settings(max_examples=400, suppress_health_check=[HealthCheck.too_slow])
+@given(steps)
+def test_any_sequence_is_made_safe(sequence: list[Command | Report]) -> None:
+    sm = SafetyStateMachine(CFG, on_violation="warn")
+    # The test's own account of what the vehicle last said, independent of the machine's.
+    velocity: float = 0.0
+    gear: int = Gear.DRIVE
+    for step in sequence:
+        if isinstance(step, Report):
+            sm.update(step.odometry, step.state)  # never raises in warn mode
+            if step.odometry is not None:
+                velocity = step.odometry.velocity_mps
+            if step.state is not None and step.state.gear in (
+                *FORWARD,
+                Gear.REVERSE,
+                Gear.PARK,
+                Gear.NEUTRAL,
+            ):
+                gear = step.state.gear
+            continue
+        out = sm.compute_safe_commands(step.control, step.state)  # type: ignore[type-var]
+        assert type(out.control) is type(step.control)
+        check_control(out.control)
+        for finding in sm.findings():
+            assert finding.report in sm.reports()
+        if out.state is None:
+            continue
+        moving = (
+            not math.isfinite(velocity) or abs(velocity) > CFG.gear_shift_velocity_threshold_mps
+        )
+        if moving and out.state.gear != Gear.NO_COMMAND:
+            # At speed only Drive <-> Low passes.
+            assert out.state.gear in FORWARD
+            assert gear in FORWARD
+        if out.state.wiper in RUNNING:
+            assert out.state.headlight in (Headlight.ON, Headlight.HIGH)
+        for name in ("blinker", "headlight", "wiper", "gear", "mode"):
+            assert isinstance(getattr(out.state, name), int)
+        assert isinstance(out.state.horn, bool)
+        assert isinstance(out.state.hand_brake, bool)
+    timeout = sm.timeout_commands()
+    check_control(timeout.control)
+
+
+@given(st.lists(controls, max_size=30))
+def test_timeout_command_is_always_within_limits(controls_: list[object]) -> None:
+    sm = SafetyStateMachine(CFG)
+    for c in controls_:
+        sm.compute_safe_commands(c)  # type: ignore[type-var]
+    out = sm.timeout_commands()
+    assert abs(out.control.long_accel_mps2) <= CFG.timeout_accel_mps2
+    assert out.control.front_wheel_angle_rad == 0.0
+
+
+class RequestTracking(RuleBasedStateMachine):
+    """Requests against a vehicle that may or may not follow: the timeout fires exactly once for
+    each request that was never satisfied within the timeout, and never for a satisfied one."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sm = SafetyStateMachine(CFG)
+        self.now_ms = 0
+        self.reported = Headlight.OFF
+        self.pending: tuple[Headlight, int] | None = None  # (value, stamp of first request)
+        self.fired = False
+        self.sm.update(None, VehicleStateReport(stamp_ns=0, headlight=self.reported))
+
+    @rule(value=st.sampled_from([Headlight.OFF, Headlight.ON, Headlight.HIGH]))
+    def request(self, value: Headlight) -> None:
+        self.sm.compute_safe_commands(
+            VehicleControlCommand(),
+            VehicleStateCommand(stamp_ns=self.now_ms * MS, headlight=value),
+        )
+        if value == self.reported:
+            self.pending = None
+        elif self.pending is None or self.pending[0] != value:
+            self.pending = (value, self.now_ms)
+            self.fired = False
+
+    @rule(dt_ms=st.integers(0, 2500))
+    def time_passes(self, dt_ms: int) -> None:
+        self.now_ms += dt_ms
+        self.report(self.reported)
+
+    @precondition(lambda self: self.pending is not None)
+    @rule()
+    def vehicle_follows(self) -> None:
+        assert self.pending is not None
+        self.report(self.pending[0])
+
+    @rule(value=st.sampled_from([Headlight.OFF, Headlight.ON, Headlight.HIGH]))
+    def vehicle_changes_by_itself(self, value: Headlight) -> None:
+        self.report(value)
+
+    def report(self, value: Headlight) -> None:
+        self.reported = value
+        self.sm.update(None, VehicleStateReport(stamp_ns=self.now_ms * MS, headlight=value))
+        timed_out = StateMachineReport.STATE_TRANSITION_TIMEOUT in self.sm.reports()
+        expected = False
+        if self.pending is not None:
+            if self.pending[0] == value:
+                self.pending = None
+            elif not self.fired and self.now_ms - self.pending[1] > CFG.state_transition_timeout_ms:
+                self.fired = True
+                expected = True
+        assert timed_out == expected
+
+    @invariant()
+    def belief_follows_the_vehicle(self) -> None:
+        assert self.sm.state.headlight == self.reported
+
+
+RequestTracking.TestCase.settings = settings(max_examples=200, stateful_step_count=40)
+TestRequestTracking = RequestTracking.TestCase

@@ -1,0 +1,7 @@
+"""``python -m vigateway`` runs the command line."""
+
+import sys
+
+from vigateway.cli import main
+
+sys.exit(main())

@@ -1,0 +1,21 @@
+"""One error tree for everything vigateway reports to a user or a caller.
+
+Foreign errors (python-can, cantools, msgspec, OS) are translated at the edge with
+``raise ... from err``, so the runtime only ever handles these.
+"""
+
+from __future__ import annotations
+
+
+class VigatewayError(Exception):
+    """Base of every error vigateway raises on purpose."""
+
+
+class ConfigError(VigatewayError):
+    """A configuration file is wrong: the message names the file and the key."""
+
+    def __init__(self, message: str, *, path: str | None = None, key: str | None = None) -> None:
+        self.path = path
+        self.key = key
+        where = ": ".join(part for part in (path, key) if part)
+        super().__init__(f"{where}: {message}" if where else message)
