@@ -11,8 +11,9 @@ from __future__ import annotations
 import argparse
 import math
 from enum import IntEnum
-from typing import TextIO
+from typing import TextIO, cast
 
+from vigateway.config import SafetySettings, load_config
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
@@ -27,7 +28,9 @@ from vigateway.messages import (
 )
 from vigateway.safety import (
     DbwStateMachine,
+    SafeCommands,
     SafetyStateMachine,
+    SafetyViolation,
     StateMachineConfig,
     StopConfig,
     plan_smooth_stop,
@@ -44,6 +47,11 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     )
     parser.add_argument(
         "--speed", type=_speed, default=15.0, help="cruise speed in m/s, 1-35 (default: 15)"
+    )
+    parser.add_argument(
+        "--config",
+        metavar="FILE",
+        help="take the [safety] section from FILE (default: built-in defaults)",
     )
     parser.set_defaults(func=_run)
 
@@ -62,7 +70,10 @@ def _speed(text: str) -> float:
 def _run(args: argparse.Namespace) -> int:
     import sys  # noqa: PLC0415 (only the command needs stdout)
 
-    run_demo(args.speed, sys.stdout)
+    settings = (
+        load_config(args.config).safety if args.config else SafetySettings(StateMachineConfig())
+    )
+    run_demo(args.speed, sys.stdout, settings)
     return 0
 
 
@@ -87,11 +98,29 @@ def _show(value: object) -> str:
 class _Demo:
     """The scripted drive: each scene advances the clock and prints what the core did."""
 
-    def __init__(self, speed_mps: float, out: TextIO) -> None:
+    def __init__(self, speed_mps: float, out: TextIO, settings: SafetySettings) -> None:
         self.speed = speed_mps
         self.out = out
-        self.sm = SafetyStateMachine(StateMachineConfig())
+        self.sm = SafetyStateMachine(
+            settings.state_machine, settings.on_violation, settings.raise_on
+        )
         self.t = _T0
+
+    def safe(
+        self, control: AckermannControlCommand, state: VehicleStateCommand | None = None
+    ) -> SafeCommands[AckermannControlCommand]:
+        try:
+            return self.sm.compute_safe_commands(control, state)
+        except SafetyViolation as err:
+            self.say(f"    raise mode: command rejected ({', '.join(err.reports)})")
+            # compute_safe_commands always attaches the safe commands of the same kind.
+            return cast("SafeCommands[AckermannControlCommand]", err.commands)
+
+    def update(self, odometry: VehicleOdometry, report: VehicleStateReport) -> None:
+        try:
+            self.sm.update(odometry, report)
+        except SafetyViolation as err:
+            self.say(f"    raise mode: report raised {', '.join(err.reports)}")
 
     def say(self, text: str) -> None:
         self.out.write(f"t={(self.t - _T0) / 1e9:6.2f}s  {text}\n")
@@ -103,13 +132,13 @@ class _Demo:
         )
 
     def report(self) -> None:
-        self.sm.update(
+        self.update(
             VehicleOdometry(stamp_ns=self.t, velocity_mps=self.speed),
             VehicleStateReport(stamp_ns=self.t, gear=Gear.DRIVE, mode=ReportedMode.AUTONOMOUS),
         )
 
     def command(self, state: VehicleStateCommand) -> VehicleStateCommand:
-        result = self.sm.compute_safe_commands(_ackermann(self.t, speed=self.speed), state)
+        result = self.safe(_ackermann(self.t, speed=self.speed), state)
         return result.state if result.state is not None else VehicleStateCommand()
 
     def engage(self) -> None:
@@ -123,7 +152,7 @@ class _Demo:
 
     def clamp(self) -> None:
         self.report()
-        self.sm.compute_safe_commands(_ackermann(self.t, speed=self.speed, accel=5.0, steer=0.8))
+        self.safe(_ackermann(self.t, speed=self.speed, accel=5.0, steer=0.8))
         self.say(f"stack asks accel 5.0 m/s2, steer 0.8 rad -> {self.findings()}")
 
     def park_at_speed(self) -> None:
@@ -145,7 +174,7 @@ class _Demo:
         for i in range(40):
             self.t += 10 * _MS
             accel = 2.0 if i % 2 == 0 else -2.0
-            self.sm.compute_safe_commands(_ackermann(self.t, speed=self.speed, accel=accel))
+            self.safe(_ackermann(self.t, speed=self.speed, accel=accel))
             if any("high_frequency" in f.report for f in self.sm.findings()):
                 self.say(
                     f"stack alternates accel +/-2 m/s2 at 100 Hz -> flagged after {i + 1} samples"
@@ -187,10 +216,10 @@ class _Demo:
             )
 
 
-def run_demo(speed_mps: float, out: TextIO) -> None:
+def run_demo(speed_mps: float, out: TextIO, settings: SafetySettings) -> None:
     """Print the scenario's timeline to ``out``."""
     out.write("vigateway demo: the safety core on a scripted drive\n\n")
-    demo = _Demo(speed_mps, out)
+    demo = _Demo(speed_mps, out, settings)
     demo.engage()
     demo.clamp()
     demo.park_at_speed()

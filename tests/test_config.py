@@ -1,0 +1,152 @@
+"""Configuration files: the example is complete and true; mistakes name the file and the key."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+from vigateway.cli import main
+from vigateway.config import load_config, parse_config
+from vigateway.errors import ConfigError
+from vigateway.safety import PROBLEMATIC_REPORTS, Limits, StateMachineConfig, StateMachineReport
+
+EXAMPLE = Path(__file__).parent.parent / "configs" / "example.toml"
+
+
+def test_example_lists_every_key_with_its_default() -> None:
+    doc = tomllib.loads(EXAMPLE.read_text())
+    names = {f.name for f in fields(StateMachineConfig)}
+    assert set(doc["safety"]) == names | {"on_violation", "raise_on"}
+    settings = load_config(EXAMPLE).safety
+    assert settings.state_machine == StateMachineConfig()
+    assert settings.on_violation == "warn"
+    assert settings.raise_on == PROBLEMATIC_REPORTS
+
+
+def test_empty_file_is_all_defaults() -> None:
+    settings = parse_config("").safety
+    assert settings.state_machine == StateMachineConfig()
+    assert settings.raise_on == PROBLEMATIC_REPORTS
+
+
+def test_values_are_taken() -> None:
+    settings = parse_config(
+        b"""
+[safety]
+on_violation = "raise"
+raise_on = ["remove_gear_command"]
+time_step_ms = 20
+accel_limits = { min = -4, max = 3, threshold = 0.5 }
+"""
+    ).safety
+    assert settings.on_violation == "raise"
+    assert settings.raise_on == frozenset({StateMachineReport.REMOVE_GEAR_COMMAND})
+    assert settings.state_machine.time_step_ms == 20
+    assert settings.state_machine.accel_limits == Limits(-4.0, 3.0, 0.5)
+    assert settings.state_machine.front_wheel_limits == StateMachineConfig().front_wheel_limits
+
+
+@pytest.mark.parametrize(
+    ("doc", "key", "message"),
+    [
+        ("[saftey]\n", "saftey", "unknown key (did you mean 'safety'?)"),
+        (
+            "[safety]\nacel_limits = {min=1, max=2, threshold=0}\n",
+            "safety.acel_limits",
+            "did you mean 'accel_limits'?",
+        ),
+        ("[safety]\nzzz = 1\n", "safety.zzz", "known keys: on_violation, raise_on,"),
+        (
+            "[safety]\naccel_limits = {min=1, max=2, threshold=0, x=1}\n",
+            "safety.accel_limits.x",
+            "unknown key",
+        ),
+        ("[safety]\ntime_step_ms = -1\n", "safety.time_step_ms", "Expected `float` > 0.0"),
+        ("[safety]\ntime_step_ms = 'fast'\n", "safety.time_step_ms", "got `str`"),
+        (
+            "[safety]\naccel_limits = {min=1, max=2}\n",
+            "safety.accel_limits",
+            "missing required field `threshold`",
+        ),
+        (
+            "[safety]\naccel_limits = {min=2, max=1, threshold=0}\n",
+            "safety.accel_limits",
+            "min (2.0) must be below max (1.0)",
+        ),
+        (
+            "[safety]\naccel_limits = {min=-1, max=1, threshold=-1}\n",
+            "safety.accel_limits.threshold",
+            ">= 0.0",
+        ),
+        (
+            "[safety]\ntimeout_accel_mps2 = 5\n",
+            "safety.timeout_accel_mps2",
+            "must lie in accel_limits [-3.0, 3.0]",
+        ),
+        ("[safety]\nhf_window_ms = 50\n", "safety.hf_window_ms", "must be >= time_step_ms"),
+        (
+            "[safety]\non_violation = 'loud'\n",
+            "safety.on_violation",
+            "Invalid enum value 'loud' (allowed: 'warn', 'raise')",
+        ),
+        (
+            "[safety]\nraise_on = ['nope']\n",
+            "safety.raise_on[0]",
+            "(allowed: 'clamp_past_threshold', 'bad_state',",
+        ),
+    ],
+)
+def test_mistakes_name_file_and_key(doc: str, key: str, message: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_config(doc, "car.toml")
+    err = info.value
+    assert (err.path, err.key) == ("car.toml", key)
+    assert message in str(err)
+    assert str(err).startswith(f"car.toml: {key}: ")
+
+
+def test_bad_toml_names_the_file_and_line() -> None:
+    with pytest.raises(ConfigError, match=r"^car.toml: not valid TOML: .*line 2"):
+        parse_config("[safety]\ntime_step_ms = \n", "car.toml")
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    missing = tmp_path / "none.toml"
+    with pytest.raises(ConfigError, match=r"none.toml: cannot read: No such file"):
+        load_config(missing)
+
+
+def test_cli_reports_config_errors_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "car.toml"
+    bad.write_text("[safety]\ngear_shift_velocity_threshold_mps = 0\n")
+    assert main(["demo", "--config", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert err == (
+        f"error: {bad}: safety.gear_shift_velocity_threshold_mps: Expected `float` > 0.0\n"
+    )
+
+
+def test_cli_debug_shows_the_traceback(tmp_path: Path) -> None:
+    bad = tmp_path / "car.toml"
+    bad.write_text("[safety]\nx = 1\n")
+    with pytest.raises(ConfigError):
+        main(["--debug", "demo", "--config", str(bad)])
+
+
+def test_demo_in_raise_mode_reports_rejections(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "raise.toml"
+    cfg.write_text('[safety]\non_violation = "raise"\n')
+    assert main(["demo", "--config", str(cfg)]) == 0
+    out = capsys.readouterr().out
+    assert "raise mode: command rejected (clamp_past_threshold)" in out
+    assert "raise mode: command rejected (high_frequency_acceleration_command)" in out
+    assert "raise mode: report raised state_transition_timeout" in out
+    # The safe command is still what was sent.
+    assert "headlight sent: ON" in out
