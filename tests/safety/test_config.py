@@ -30,8 +30,8 @@ def test_limits_clamp_and_threshold() -> None:
         ((0.0, 1.0, -0.1), ValueError, "Limits.threshold"),
         ((math.nan, 1.0, 0.1), ValueError, "Limits.min must be finite"),
         ((0.0, math.inf, 0.1), ValueError, "Limits.max must be finite"),
-        (("0", 1.0, 0.1), TypeError, "Limits.min must be a number"),
-        ((0.0, 1.0, True), TypeError, "Limits.threshold must be a number"),
+        (("0", 1.0, 0.1), ValueError, "Limits.min must be a number"),
+        ((0.0, 1.0, True), ValueError, "Limits.threshold must be a number"),
     ],
 )
 def test_limits_rejects(args: tuple[object, object, object], error: type, match: str) -> None:
@@ -51,8 +51,8 @@ def test_limits_rejects(args: tuple[object, object, object], error: type, match:
         ({"hf_cutoff_hz": math.nan}, ValueError, "hf_cutoff_hz"),
         ({"hf_window_ms": 50}, ValueError, r"hf_window_ms \(50\) must be >= time_step_ms"),
         ({"hf_accel_command_rms_mps2": math.inf}, ValueError, "hf_accel_command_rms_mps2"),
-        ({"time_step_ms": "100"}, TypeError, "time_step_ms must be a number"),
-        ({"accel_limits": (-3, 3, 1)}, TypeError, "accel_limits must be Limits"),
+        ({"time_step_ms": "100"}, ValueError, "time_step_ms must be a number"),
+        ({"accel_limits": (-3, 3, 1)}, ValueError, "accel_limits must be Limits"),
     ],
 )
 def test_config_rejects(kwargs: dict[str, object], error: type, match: str) -> None:

@@ -118,7 +118,7 @@ def test_zero_debounce_disables_on_first_disabled_report() -> None:
 
 
 @pytest.mark.parametrize(
-    ("value", "error"), [(-1, ValueError), (1.5, TypeError), (True, TypeError)]
+    ("value", "error"), [(-1, ValueError), (1.5, ValueError), (True, ValueError)]
 )
 def test_rejects_bad_debounce(value: object, error: type[Exception]) -> None:
     with pytest.raises(error, match="disabled_debounce"):

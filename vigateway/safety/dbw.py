@@ -35,7 +35,7 @@ class DbwStateMachine:
     def __init__(self, disabled_debounce: int) -> None:
         if isinstance(disabled_debounce, bool) or not isinstance(disabled_debounce, int):
             msg = f"disabled_debounce must be an int, got {disabled_debounce!r}"
-            raise TypeError(msg)
+            raise ValueError(msg)
         if disabled_debounce < 0:
             msg = f"disabled_debounce must be >= 0, got {disabled_debounce}"
             raise ValueError(msg)

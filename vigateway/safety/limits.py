@@ -29,7 +29,7 @@ class Limits:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
                 msg = f"Limits.{name} must be a number, got {value!r}"
-                raise TypeError(msg)
+                raise ValueError(msg)
             if not math.isfinite(value):
                 msg = f"Limits.{name} must be finite, got {value!r}"
                 raise ValueError(msg)
@@ -60,7 +60,7 @@ class Limits:
 def _positive(name: str, value: float) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         msg = f"StateMachineConfig.{name} must be a number, got {value!r}"
-        raise TypeError(msg)
+        raise ValueError(msg)
     if not (math.isfinite(value) and value > 0):
         msg = f"StateMachineConfig.{name} must be finite and > 0, got {value!r}"
         raise ValueError(msg)
@@ -117,7 +117,7 @@ class StateMachineConfig:
             if f.name.endswith("_limits"):
                 if not isinstance(value, Limits):
                     msg = f"StateMachineConfig.{f.name} must be Limits, got {value!r}"
-                    raise TypeError(msg)
+                    raise ValueError(msg)
             else:
                 _positive(f.name, value)
         accel = self.accel_limits
