@@ -19,3 +19,11 @@ class ConfigError(VigatewayError):
         self.key = key
         where = ": ".join(part for part in (path, key) if part)
         super().__init__(f"{where}: {message}" if where else message)
+
+
+class DbcError(VigatewayError):
+    """A DBC file cannot be read or does not hold what a mapping needs."""
+
+
+class BusError(VigatewayError):
+    """The CAN bus refused an operation or went away."""

@@ -1,0 +1,205 @@
+"""The platform interface: how the gateway talks to one kind of vehicle.
+
+A platform turns safe commands into CAN frames and received frames into odometry, state reports
+and platform extras. It never raises for an expected failure: every operation returns a
+:class:`PlatformStatus`. It does no scheduling and reads no clock: the caller passes the
+monotonic receive time of each frame and sends at its own cycle; frames go out through the
+``send`` callable it was built with (see :mod:`vigateway.bus`), which raises
+:class:`~vigateway.errors.BusError` on failure.
+
+Platforms are found by name in a registry. A third-party package adds one without vigateway
+importing it by declaring an entry point in the group ``vigateway.platforms``::
+
+    [project.entry-points."vigateway.platforms"]
+    mycar = "mycar_vigateway:MyCarPlatform"
+"""
+
+from __future__ import annotations
+
+import difflib
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import ClassVar, Generic, TypeVar
+
+import can
+
+from vigateway.errors import ConfigError
+from vigateway.messages import (
+    ControlCommand,
+    Mode,
+    VehicleOdometry,
+    VehicleStateCommand,
+    VehicleStateReport,
+)
+
+T = TypeVar("T")
+
+FrameSender = Callable[[can.Message], None]
+"""Sends one frame; raises :class:`~vigateway.errors.BusError` when the bus refuses it."""
+
+ENTRY_POINT_GROUP = "vigateway.platforms"
+
+
+class PlatformStatus(StrEnum):
+    """The outcome of a platform operation."""
+
+    OK = "ok"
+    NOT_ENGAGED = "not_engaged"
+    """Sent, but as disengaged frames (or nothing): the DBW system is not engaged."""
+    BUS_ERROR = "bus_error"
+    TIMEOUT = "timeout"
+    UNSUPPORTED = "unsupported"
+    """This platform has no way to carry that command (or that frame is not ours)."""
+    INVALID = "invalid"
+    """The command or frame was refused: out of range, failed its integrity checks, ..."""
+
+
+class ViFeature(StrEnum):
+    """Optional vehicle features; a platform declares which it supports."""
+
+    GEAR = "gear"
+    HEADLIGHTS = "headlights"
+    HORN = "horn"
+    WIPERS = "wipers"
+    HAND_BRAKE = "hand_brake"
+    HAZARD_LIGHTS = "hazard_lights"
+    TURN_INDICATORS = "turn_indicators"
+
+
+@dataclass(frozen=True, slots=True)
+class Stamped(Generic[T]):
+    """A value with the monotonic time [ns] at which the frame carrying it was received."""
+
+    value: T
+    received_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class PlatformExtras:
+    """What a platform reports beyond odometry and state: DBW status, faults, other values."""
+
+    dbw_engaged: bool = False
+    driver_override: bool = False
+    faults: dict[str, bool] = field(default_factory=dict)
+    values: dict[str, float] = field(default_factory=dict)
+    """Further readings by name with units in the name, e.g. ``wheel_speed_fl_radps``."""
+
+    @property
+    def fault(self) -> bool:
+        """Whether any fault bit is set."""
+        return any(self.faults.values())
+
+
+class PlatformInterface(ABC):
+    """One kind of vehicle. Subclasses implement the operations and declare their features."""
+
+    name: ClassVar[str] = ""
+    supported_features: ClassVar[frozenset[ViFeature]] = frozenset()
+
+    @abstractmethod
+    def send_control_command(self, command: ControlCommand) -> PlatformStatus:
+        """Send a (safe) control command of any kind; UNSUPPORTED if this platform has none."""
+
+    @abstractmethod
+    def send_state_command(self, command: VehicleStateCommand) -> PlatformStatus:
+        """Send a (safe) state command."""
+
+    @abstractmethod
+    def handle_mode_change_request(self, mode: Mode) -> PlatformStatus:
+        """Ask the DBW system to engage (AUTONOMOUS) or disengage (MANUAL)."""
+
+    @abstractmethod
+    def update(self, frame: can.Message, now_ns: int) -> PlatformStatus:
+        """Consume one received frame; ``now_ns`` is its monotonic receive time."""
+
+    @property
+    @abstractmethod
+    def engaged(self) -> bool:
+        """Whether control frames (not disengaged frames) are being sent."""
+
+    @property
+    @abstractmethod
+    def odometry(self) -> Stamped[VehicleOdometry] | None:
+        """The latest odometry, if any has been received."""
+
+    @property
+    @abstractmethod
+    def state_report(self) -> Stamped[VehicleStateReport] | None:
+        """The latest state report, if any has been received."""
+
+    @property
+    @abstractmethod
+    def extras(self) -> Stamped[PlatformExtras] | None:
+        """The latest platform extras, if any have been received."""
+
+    @abstractmethod
+    def stale_reports(self, now_ns: int) -> tuple[str, ...]:
+        """Names of the reports that are overdue or keep failing their checks at ``now_ns``."""
+
+    @property
+    @abstractmethod
+    def counters(self) -> dict[str, int]:
+        """Counts of what was rejected or ignored, by reason."""
+
+
+_REGISTRY: dict[str, type[PlatformInterface]] = {}
+
+
+def register_platform(name: str) -> Callable[[type[PlatformInterface]], type[PlatformInterface]]:
+    """Class decorator: make a platform class available by ``name``."""
+
+    def decorate(cls: type[PlatformInterface]) -> type[PlatformInterface]:
+        if name in _REGISTRY and _REGISTRY[name] is not cls:
+            msg = f"platform {name!r} is already registered by {_REGISTRY[name].__qualname__}"
+            raise ValueError(msg)
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return decorate
+
+
+def _builtin() -> None:
+    # The built-in platforms register themselves when their module is imported; importing it
+    # here, on first lookup, keeps ``import vigateway`` free of platform modules.
+    import vigateway.platforms.builtin  # noqa: F401, PLC0415
+
+
+def available_platforms() -> list[str]:
+    """Names of the built-in, registered and entry-point platforms."""
+    _builtin()
+    names = set(_REGISTRY)
+    names.update(ep.name for ep in entry_points(group=ENTRY_POINT_GROUP))
+    return sorted(names)
+
+
+def get_platform(name: str) -> type[PlatformInterface]:
+    """Return the platform class called ``name``, loading its entry point if needed."""
+    _builtin()
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    for ep in entry_points(group=ENTRY_POINT_GROUP, name=name):
+        try:
+            cls = ep.load()
+        except Exception as err:  # a third-party import can fail in any way
+            msg = f"platform {name!r} (entry point {ep.value}) failed to load: {err}"
+            raise ConfigError(msg) from err
+        if not (isinstance(cls, type) and issubclass(cls, PlatformInterface)):
+            msg = f"entry point {ep.value} for platform {name!r} is not a PlatformInterface"
+            raise ConfigError(msg)
+        _REGISTRY[name] = cls
+        cls.name = name
+        return cls
+    hint = difflib.get_close_matches(name, available_platforms(), n=1)
+    suffix = f" (did you mean {hint[0]!r}?)" if hint else ""
+    msg = f"unknown platform {name!r}{suffix}; known: {', '.join(available_platforms())}"
+    raise ConfigError(msg)
+
+
+def repo_file(relative: str) -> Path:
+    """A file of the source tree (configs/, dbc/), for the defaults of built-in platforms."""
+    return Path(__file__).resolve().parents[2] / relative

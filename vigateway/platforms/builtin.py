@@ -1,0 +1,32 @@
+"""The platforms that ship with vigateway: the reference protocol and New Eagle Raptor DBW."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from vigateway.platforms.base import ViFeature, register_platform
+from vigateway.platforms.dbc import DbcPlatform, GenericDbcPlatform
+
+__all__ = ["GenericDbcPlatform", "RaptorPlatform", "ReferencePlatform"]
+
+
+@register_platform("reference")
+class ReferencePlatform(DbcPlatform):
+    """The project's own DBW protocol, ``dbc/vigateway_dbw.dbc`` (see ``dbc/README.md``)."""
+
+    default_mapping: ClassVar[str | None] = "configs/platforms/reference.toml"
+    supported_features: ClassVar[frozenset[ViFeature]] = frozenset(ViFeature)
+
+
+@register_platform("raptor")
+class RaptorPlatform(DbcPlatform):
+    """New Eagle Raptor DBW kits (DBC 3.4.3), as Autoware.Auto's ne_raptor_interface drove.
+
+    The DBC is the user's file: give its path in the config or with ``--dbc``.
+    """
+
+    default_mapping: ClassVar[str | None] = "configs/platforms/raptor.toml"
+    # The parking brake request is part of the brake (control) message: not a state feature.
+    supported_features: ClassVar[frozenset[ViFeature]] = frozenset(ViFeature) - {
+        ViFeature.HAND_BRAKE
+    }

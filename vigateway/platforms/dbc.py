@@ -1,0 +1,422 @@
+"""The generic DBC platform: a vehicle that is a DBC file plus a mapping file.
+
+Sending: the fields of a (safe) command are clamped to each signal's range, encoded with
+cantools ``strict=True``, decoded back and compared ("judge the bytes sent"), and only then
+handed to the bus; only the mapped command messages can ever leave (a TX allowlist). While the
+DBW system is not engaged, command messages go out as disengaged frames (enable 0, neutral
+values) or not at all, per message. The enable handshake is the safety core's
+:class:`~vigateway.safety.DbwStateMachine`.
+
+Receiving: a frame of an unknown id is ignored and counted; a frame with a wrong length, checksum
+or counter is rejected and counted. A report is stale when it is overdue (``stale_after_ms``,
+default three cycles) or when ``max_rejections`` frames of it in a row were rejected.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar, Self, assert_never
+
+import can
+
+from vigateway.errors import BusError, ConfigError
+from vigateway.messages import (
+    AckermannControlCommand,
+    Blinker,
+    ControlCommand,
+    Gear,
+    HighLevelControlCommand,
+    Mode,
+    RawControlCommand,
+    ReportedMode,
+    VehicleControlCommand,
+    VehicleOdometry,
+    VehicleStateCommand,
+    VehicleStateReport,
+)
+from vigateway.platforms.base import (
+    FrameSender,
+    PlatformExtras,
+    PlatformInterface,
+    PlatformStatus,
+    Stamped,
+    ViFeature,
+    register_platform,
+    repo_file,
+)
+from vigateway.platforms.integrity import CounterCheck, RollingCounter
+from vigateway.platforms.mapping import (
+    ENUMS,
+    EncodeMismatchError,
+    MessageCodec,
+    VehicleMapping,
+    load_mapping,
+)
+from vigateway.safety import DbwState, DbwStateMachine
+
+_NS_PER_MS = 1_000_000
+_FEATURE_FIELDS = {
+    "gear": ViFeature.GEAR,
+    "headlight": ViFeature.HEADLIGHTS,
+    "horn": ViFeature.HORN,
+    "wiper": ViFeature.WIPERS,
+    "hand_brake": ViFeature.HAND_BRAKE,
+    "blinker": ViFeature.TURN_INDICATORS,
+}
+
+
+def control_fields(command: ControlCommand, wheelbase_m: float) -> tuple[str, dict[str, float]]:
+    """The command kind ("control" or "raw") and the mapping fields of a control command."""
+    match command:
+        case VehicleControlCommand():
+            return "control", {
+                "accel_mps2": command.long_accel_mps2,
+                "speed_mps": command.velocity_mps,
+                "steer_rad": command.front_wheel_angle_rad,
+                "rear_steer_rad": command.rear_wheel_angle_rad,
+            }
+        case AckermannControlCommand():
+            lat, lon = command.lateral, command.longitudinal
+            return "control", {
+                "accel_mps2": lon.acceleration,
+                "speed_mps": lon.speed,
+                "jerk_mps3": lon.jerk,
+                "steer_rad": lat.steering_tire_angle,
+                "steer_rate_radps": lat.steering_tire_rotation_rate,
+            }
+        case HighLevelControlCommand():
+            return "control", {
+                "speed_mps": command.velocity_mps,
+                "curvature": command.curvature,
+                # Kinematic bicycle: tan(steer) = wheelbase * curvature.
+                "steer_rad": math.atan(wheelbase_m * command.curvature),
+            }
+        case RawControlCommand():
+            return "raw", {
+                "throttle": float(command.throttle),
+                "brake": float(command.brake),
+                "steer": float(command.front_steer),
+                "rear_steer": float(command.rear_steer),
+            }
+        case _:  # pragma: no cover - the type checker proves this unreachable
+            assert_never(command)
+
+
+@dataclass
+class _Rx:
+    codec: MessageCodec
+    counter: CounterCheck | None
+    last_ok_ns: int | None = None
+    rejections: int = 0
+
+
+class DbcPlatform(PlatformInterface):
+    """A vehicle described by a mapping file and its DBC.
+
+    Subclasses that stand for a known vehicle set ``default_mapping`` (a path in the source
+    tree) and may declare ``supported_features``, which the mapping must then provide. The
+    generic platform derives its features from what the mapping carries.
+    """
+
+    default_mapping: ClassVar[str | None] = None
+
+    def __init__(self, mapping: VehicleMapping, send: FrameSender) -> None:
+        self.mapping = mapping
+        self._send = send
+        self._dbw = DbwStateMachine(mapping.platform.dbw_debounce)
+        self._counts: Counter[str] = Counter()
+        self._tx_counters = {c.name: RollingCounter(c.counter_bits or 8) for c in mapping.tx}
+        self._allowlist = frozenset((c.frame_id, c.is_extended) for c in mapping.tx)
+        self._rx = {
+            (c.frame_id, c.is_extended): _Rx(
+                c, CounterCheck(c.counter_bits) if c.counter_bits else None
+            )
+            for c in mapping.rx
+        }
+        self._fields: dict[str, float] = {}
+        self._odometry: Stamped[VehicleOdometry] | None = None
+        self._state: Stamped[VehicleStateReport] | None = None
+        self._extras: Stamped[PlatformExtras] | None = None
+        self._features = self._derive_features()
+        declared = type(self).supported_features
+        missing = declared - self._features
+        if declared and missing:
+            names = ", ".join(sorted(missing))
+            msg = f"the {type(self).name} platform needs {names}, which the mapping does not carry"
+            raise ConfigError(msg, path=str(mapping.path))
+
+    @classmethod
+    def from_files(
+        cls, send: FrameSender, mapping: str | Path | None = None, dbc: str | Path | None = None
+    ) -> Self:
+        """Build from a mapping file (default: the platform's own) and an optional DBC path."""
+        path = mapping if mapping is not None else cls.default_mapping
+        if path is None:
+            msg = f"the {cls.name or cls.__name__} platform needs a mapping file"
+            raise ConfigError(msg)
+        if mapping is None:
+            path = repo_file(str(path))
+        return cls(load_mapping(path, dbc), send)
+
+    # --- features and state ------------------------------------------------------------------
+
+    def _derive_features(self) -> frozenset[ViFeature]:
+        state = self.mapping.tx_fields("state")
+        features = {feature for name, feature in _FEATURE_FIELDS.items() if name in state}
+        if "blinker" in state and Blinker.HAZARD in self.mapping.tx_codes("blinker"):
+            features.add(ViFeature.HAZARD_LIGHTS)
+        return frozenset(features)
+
+    def features(self) -> frozenset[ViFeature]:
+        """The features this vehicle supports through its mapping."""
+        return type(self).supported_features or self._features
+
+    @property
+    def engaged(self) -> bool:
+        """Whether command frames carry the enable bit and the commanded values."""
+        return self._dbw.enabled()
+
+    @property
+    def dbw_state(self) -> DbwState:
+        """Where the enable handshake is."""
+        return self._dbw.state
+
+    @property
+    def odometry(self) -> Stamped[VehicleOdometry] | None:
+        """The latest odometry."""
+        return self._odometry
+
+    @property
+    def state_report(self) -> Stamped[VehicleStateReport] | None:
+        """The latest state report."""
+        return self._state
+
+    @property
+    def extras(self) -> Stamped[PlatformExtras] | None:
+        """The latest DBW status, faults and further readings."""
+        return self._extras
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Counts of rejected, ignored and refused frames, by reason."""
+        return dict(self._counts)
+
+    def stale_reports(self, now_ns: int) -> tuple[str, ...]:
+        """Reports that are overdue, never arrived, or keep failing their checks."""
+        stale = []
+        limit = self.mapping.platform.max_rejections
+        for rx in self._rx.values():
+            after_ms = rx.codec.spec.stale_after_ms or 3 * rx.codec.cycle_ms
+            if (
+                rx.last_ok_ns is None
+                or now_ns - rx.last_ok_ns > after_ms * _NS_PER_MS
+                or rx.rejections >= limit
+            ):
+                stale.append(rx.codec.name)
+        return tuple(stale)
+
+    # --- sending -------------------------------------------------------------------------------
+
+    def _codecs(self, kind: str) -> list[MessageCodec]:
+        return [c for c in self.mapping.tx if c.spec.command == kind]
+
+    def send_control_command(self, command: ControlCommand) -> PlatformStatus:
+        """Send a control command, with the heartbeat messages of the mapping."""
+        kind, values = control_fields(command, self.mapping.platform.wheelbase_m)
+        codecs = self._codecs(kind)
+        if not codecs:
+            self._counts[f"unsupported_{kind}"] += 1
+            return PlatformStatus.UNSUPPORTED
+        status = self._emit([*codecs, *self._codecs("heartbeat")], values)
+        self._dbw.control_cmd_sent()
+        return status
+
+    def send_state_command(self, command: VehicleStateCommand) -> PlatformStatus:
+        """Send a state command.
+
+        A NO_COMMAND field that the vehicle has no code for is sent as the reported state.
+        """
+        codecs = self._codecs("state")
+        if not codecs:
+            self._dbw.state_cmd_sent()
+            return PlatformStatus.UNSUPPORTED
+        values: dict[str, float] = {}
+        for name in ("gear", "blinker", "headlight", "wiper", "mode"):
+            value = int(getattr(command, name))
+            if value == 0 and 0 not in self.mapping.tx_codes(name):
+                reported = self._fields.get(f"state.{name}")
+                if reported is None or name == "mode":
+                    continue
+                value = round(reported)
+            values[name] = float(value)
+        values["horn"] = 1.0 if command.horn else 0.0
+        values["hand_brake"] = 1.0 if command.hand_brake else 0.0
+        status = self._emit(codecs, values)
+        self._dbw.state_cmd_sent()
+        return status
+
+    def send_disengaged(self) -> PlatformStatus:
+        """Send one round of disengaged frames (the last attempt when the gateway stops)."""
+        self._dbw.user_request(enable=False)
+        return self._emit(list(self.mapping.tx), {})
+
+    def _emit(self, codecs: list[MessageCodec], values: dict[str, float]) -> PlatformStatus:
+        engaged = self._dbw.enabled()
+        status = PlatformStatus.OK
+        for codec in codecs:
+            if not engaged and codec.spec.when_disengaged == "silent":
+                continue
+            try:
+                data = codec.encode(
+                    values if engaged else {},
+                    enable=engaged,
+                    counter=self._tx_counters[codec.name].next(),
+                )
+            except EncodeMismatchError:
+                self._counts["tx_mismatch"] += 1
+                status = PlatformStatus.INVALID
+                continue
+            frame = can.Message(
+                arbitration_id=codec.frame_id,
+                is_extended_id=codec.is_extended,
+                data=data,
+                check=True,
+            )
+            if not self._transmit(frame):
+                return PlatformStatus.BUS_ERROR
+        if status is PlatformStatus.OK and not engaged:
+            return PlatformStatus.NOT_ENGAGED
+        return status
+
+    def _transmit(self, frame: can.Message) -> bool:
+        if (frame.arbitration_id, frame.is_extended_id) not in self._allowlist:  # pragma: no cover
+            # Unreachable through the codecs; kept so that nothing else can ever be sent.
+            self._counts["tx_refused"] += 1
+            return False
+        try:
+            self._send(frame)
+        except BusError:
+            self._counts["tx_bus_error"] += 1
+            return False
+        return True
+
+    def handle_mode_change_request(self, mode: Mode) -> PlatformStatus:
+        """AUTONOMOUS starts the enable handshake; MANUAL disengages at once."""
+        if mode == Mode.AUTONOMOUS:
+            self._dbw.user_request(enable=True)
+            return PlatformStatus.OK
+        if mode == Mode.MANUAL:
+            self._dbw.user_request(enable=False)
+            return PlatformStatus.OK
+        return PlatformStatus.OK if mode == Mode.NO_COMMAND else PlatformStatus.INVALID
+
+    # --- receiving -----------------------------------------------------------------------------
+
+    def update(self, frame: can.Message, now_ns: int) -> PlatformStatus:
+        """Decode one received frame into the latest reports."""
+        if frame.is_error_frame:
+            self._counts["error_frame"] += 1
+            return PlatformStatus.UNSUPPORTED
+        key = (frame.arbitration_id, frame.is_extended_id)
+        rx = self._rx.get(key)
+        if rx is None:
+            self._counts["own_id_seen" if key in self._allowlist else "unknown_id"] += 1
+            return PlatformStatus.UNSUPPORTED
+        if frame.is_remote_frame or len(frame.data) != rx.codec.length:
+            return self._reject(rx, "wrong_length")
+        decoded = rx.codec.decode(bytes(frame.data))
+        if not decoded.checksum_ok:
+            return self._reject(rx, "bad_checksum")
+        counter = decoded.counter
+        if rx.counter is not None and counter is not None and not rx.counter.check(counter):
+            return self._reject(rx, "bad_counter")
+        rx.rejections = 0
+        rx.last_ok_ns = now_ns
+        self._fields.update(decoded.values)
+        self._publish(rx.codec, decoded.values, now_ns)
+        return PlatformStatus.OK
+
+    def _reject(self, rx: _Rx, reason: str) -> PlatformStatus:
+        self._counts[reason] += 1
+        rx.rejections += 1
+        return PlatformStatus.INVALID
+
+    def _publish(self, codec: MessageCodec, values: dict[str, float], now_ns: int) -> None:
+        f = self._fields
+        targets = codec.targets
+        if any(t.startswith("state.") for t in targets):
+            self._state = Stamped(
+                VehicleStateReport(
+                    stamp_ns=now_ns,
+                    fuel=round(f.get("state.fuel", 0.0)),
+                    blinker=self._enum("state.blinker", 1),
+                    headlight=self._enum("state.headlight", 1),
+                    wiper=self._enum("state.wiper", 1),
+                    gear=self._enum("state.gear", int(Gear.PARK)),
+                    mode=self._mode(),
+                    hand_brake=bool(round(f.get("state.hand_brake", 0.0))),
+                    horn=bool(round(f.get("state.horn", 0.0))),
+                ),
+                now_ns,
+            )
+        if any(t.startswith("odometry.") for t in targets):
+            velocity = f.get("odometry.velocity_mps", 0.0)
+            signless = any(
+                b.sign_from_gear for b in codec.bindings if b.target == "odometry.velocity_mps"
+            )
+            if signless and round(f.get("state.gear", 0)) == Gear.REVERSE:
+                velocity = -abs(velocity)
+            self._odometry = Stamped(
+                VehicleOdometry(
+                    stamp_ns=now_ns,
+                    velocity_mps=velocity,
+                    front_wheel_angle_rad=f.get("odometry.front_wheel_angle_rad", 0.0),
+                    rear_wheel_angle_rad=f.get("odometry.rear_wheel_angle_rad", 0.0),
+                ),
+                now_ns,
+            )
+        if any(t.split(".")[0] in ("dbw", "fault", "extra") for t in targets):
+            self._publish_extras(values, now_ns)
+
+    def _mode(self) -> int:
+        """The reported mode, or one that follows the DBW engaged bit when none is mapped."""
+        if "state.mode" in self._fields or "dbw.engaged" not in self._fields:
+            return self._enum("state.mode", ReportedMode.NOT_READY)
+        engaged = round(self._fields["dbw.engaged"])
+        return ReportedMode.AUTONOMOUS if engaged else ReportedMode.MANUAL
+
+    def _enum(self, target: str, default: int) -> int:
+        value = self._fields.get(target)
+        if value is None:
+            return default
+        code = round(value)
+        enum = ENUMS[target]
+        try:
+            return enum(code)
+        except ValueError:
+            return code  # an unknown value: the safety core reports it (BAD_STATE)
+
+    def _publish_extras(self, values: dict[str, float], now_ns: int) -> None:
+        f = self._fields
+        previous_override = self._extras.value.driver_override if self._extras else False
+        extras = PlatformExtras(
+            dbw_engaged=bool(round(f.get("dbw.engaged", 0.0))),
+            driver_override=bool(round(f.get("dbw.driver_override", 0.0))),
+            faults={k[6:]: bool(round(v)) for k, v in f.items() if k.startswith("fault.")},
+            values={k[6:]: v for k, v in f.items() if k.startswith("extra.")},
+        )
+        self._extras = Stamped(extras, now_ns)
+        if extras.driver_override and not previous_override:
+            # The driver took over: stay disengaged until the stack engages again.
+            self._counts["driver_override"] += 1
+            self._dbw.user_request(enable=False)
+        if "dbw.engaged" in values:
+            self._dbw.dbw_feedback(enabled=extras.dbw_engaged)
+
+
+@register_platform("dbc")
+class GenericDbcPlatform(DbcPlatform):
+    """Any vehicle given as a mapping file and its DBC (``mapping`` is required)."""

@@ -1,0 +1,640 @@
+"""Vehicle mappings: a DBC file plus a TOML file that ties vehicle-interface fields to signals.
+
+A mapping lists the messages the gateway sends (``[[tx]]``) and receives (``[[rx]]``). Each names
+its DBC message, its cycle time, its integrity (rolling ``counter`` signal, ``checksum`` signal
+and algorithm), the ``enable`` signal that is 1 while the DBW system is engaged, and what each
+signal carries::
+
+    [[tx]]
+    message = "VGW_ControlCmd"
+    command = "control"            # control | raw | state | heartbeat
+    cycle_ms = 20
+    enable = "EnableCmd"
+    counter = "Counter"
+    checksum = { signal = "Checksum", kind = "xor8" }
+    signals.AccelCmd = "accel_mps2"                          # a field, as it is
+    signals.SteerCmd = { field = "steer_rad", steering_ratio = true, degrees = true }
+    signals.ReqType = { value = 1 }                          # a constant (a multiplexer)
+    signals.GearReq = { field = "gear", map = { PARK = 1, REVERSE = 2, DRIVE = 4, ... } }
+
+A signal's physical value (in the DBC's units) is ``field * scale * (-1 if invert) *
+(steering_ratio if steering_ratio) * (180/pi if degrees) + offset`` (of ``|field|`` with
+``absolute``); received values go the other way, and ``sign_from_gear`` makes a speed negative
+while the vehicle reports Reverse. ``map`` turns enum names into the vehicle's codes (and back,
+the first name of a code winning). Unmapped signals are sent at their DBC initial value, or the
+value nearest zero.
+
+Fields of sent messages, by command kind: control ``accel_mps2 speed_mps steer_rad
+steer_rate_radps jerk_mps3 rear_steer_rad curvature``; raw ``throttle brake steer rear_steer``;
+state ``gear blinker headlight wiper horn hand_brake mode``. Targets of received signals:
+``odometry.velocity_mps|front_wheel_angle_rad|rear_wheel_angle_rad``, ``state.gear|blinker|
+headlight|wiper|horn|hand_brake|mode|fuel``, ``dbw.engaged``, ``dbw.driver_override``,
+``fault.<name>`` and ``extra.<name>``.
+
+Everything is checked when the mapping is loaded, against the DBC: a mistake is a
+:class:`~vigateway.errors.ConfigError` naming the mapping file, the key and the DBC, with a
+"did you mean" where a name is close.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import IntEnum
+from pathlib import Path
+from typing import Annotated, Literal
+
+import cantools
+import msgspec
+from cantools.database.can import Message, Signal
+
+from vigateway.errors import ConfigError, DbcError
+from vigateway.messages import Blinker, Gear, Headlight, Mode, ReportedMode, Wiper
+from vigateway.platforms.integrity import CHECKSUMS, ChecksumKind
+
+_Positive = Annotated[float, msgspec.Meta(gt=0)]
+CommandKind = Literal["control", "raw", "state", "heartbeat"]
+
+CONTROL_FIELDS = frozenset(
+    {
+        "accel_mps2",
+        "speed_mps",
+        "steer_rad",
+        "steer_rate_radps",
+        "jerk_mps3",
+        "rear_steer_rad",
+        "curvature",
+    }
+)
+RAW_FIELDS = frozenset({"throttle", "brake", "steer", "rear_steer"})
+STATE_FIELDS = frozenset({"gear", "blinker", "headlight", "wiper", "horn", "hand_brake", "mode"})
+TX_FIELDS: dict[str, frozenset[str]] = {
+    "control": CONTROL_FIELDS,
+    "raw": RAW_FIELDS,
+    "state": STATE_FIELDS,
+    "heartbeat": frozenset(),
+}
+RX_TARGETS = frozenset(
+    {
+        "odometry.velocity_mps",
+        "odometry.front_wheel_angle_rad",
+        "odometry.rear_wheel_angle_rad",
+        "state.gear",
+        "state.blinker",
+        "state.headlight",
+        "state.wiper",
+        "state.horn",
+        "state.hand_brake",
+        "state.mode",
+        "state.fuel",
+        "dbw.engaged",
+        "dbw.driver_override",
+    }
+)
+_RX_OPEN = re.compile(r"^(fault|extra)\.[A-Za-z_][A-Za-z0-9_]*$")
+
+ENUMS: dict[str, type[IntEnum]] = {
+    "gear": Gear,
+    "blinker": Blinker,
+    "headlight": Headlight,
+    "wiper": Wiper,
+    "mode": Mode,
+    "state.gear": Gear,
+    "state.blinker": Blinker,
+    "state.headlight": Headlight,
+    "state.wiper": Wiper,
+    "state.mode": ReportedMode,
+}
+# Sent enum values a map must cover (NO_COMMAND never: it means "leave as it is").
+_REQUIRED: dict[str, frozenset[int]] = {
+    "gear": frozenset(Gear) - {Gear.NO_COMMAND},
+    "blinker": frozenset({Blinker.OFF, Blinker.LEFT, Blinker.RIGHT}),
+    "headlight": frozenset(Headlight) - {Headlight.NO_COMMAND},
+    "wiper": frozenset(Wiper) - {Wiper.NO_COMMAND},
+    "mode": frozenset(Mode) - {Mode.NO_COMMAND},
+}
+BOOLS = frozenset({"horn", "hand_brake", "state.horn", "state.hand_brake"})
+
+
+# --- the file --------------------------------------------------------------------------------
+
+
+class SignalSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """What one signal carries."""
+
+    field: str | None = None
+    value: float | None = None
+    scale: float = 1.0
+    offset: float = 0.0
+    invert: bool = False
+    steering_ratio: bool = False
+    degrees: bool = False
+    map: dict[str, int] | None = None
+    absolute: bool = False
+    """Sent: the magnitude of the field (a speed or rate limit without a sign)."""
+    sign_from_gear: bool = False
+    """Received: a speed without a sign, negative while the vehicle reports Reverse (sent as
+    its magnitude, by the simulated vehicle)."""
+
+
+class ChecksumSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """The checksum signal of a message and its algorithm."""
+
+    signal: str
+    kind: ChecksumKind
+
+
+class MessageSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """One sent or received message."""
+
+    message: str
+    cycle_ms: _Positive
+    command: CommandKind | None = None
+    enable: str | None = None
+    counter: str | None = None
+    checksum: ChecksumSpec | None = None
+    signals: dict[str, str | SignalSpec] = msgspec.field(default_factory=dict)
+    stale_after_ms: _Positive | None = None
+    """Received: overdue after this long without a good frame (default: 3 cycles)."""
+    when_disengaged: Literal["neutral", "silent"] = "neutral"
+    """Sent: while not engaged send the frame with enable 0 and neutral values, or nothing."""
+
+
+class PlatformSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """The ``[platform]`` table of a mapping."""
+
+    name: str
+    dbc: str
+    """Path of the DBC, relative to the mapping file; a config or ``--dbc`` may override it."""
+    wheelbase_m: _Positive = 2.7
+    steering_ratio: _Positive = 1.0
+    dbw_debounce: Annotated[int, msgspec.Meta(ge=0)] = 3
+    max_rejections: Annotated[int, msgspec.Meta(ge=1)] = 3
+    """Consecutive rejected frames of one message that make its report stale."""
+
+
+class MappingSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """A mapping file."""
+
+    platform: PlatformSpec
+    tx: list[MessageSpec] = msgspec.field(default_factory=list)
+    rx: list[MessageSpec] = msgspec.field(default_factory=list)
+
+
+# --- compiled --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Conversion:
+    """Linear field <-> physical conversion, or an enum code map."""
+
+    factor: float = 1.0
+    offset: float = 0.0
+    codes: Mapping[int, int] | None = None
+    """Enum value -> vehicle code."""
+    names: Mapping[int, int] | None = None
+    """Vehicle code -> enum value (the first enum value of each code)."""
+
+    def to_physical(self, value: float) -> float | None:
+        """The physical value for a field value; None for an enum value with no code."""
+        if self.codes is not None:
+            code = self.codes.get(int(value))
+            return None if code is None else float(code)
+        return value * self.factor + self.offset
+
+    def from_physical(self, physical: float) -> float:
+        """The field value of a physical value (a code with no enum value passes as it is)."""
+        if self.names is not None:
+            return float(self.names.get(round(physical), round(physical)))
+        return (physical - self.offset) / self.factor
+
+
+@dataclass(frozen=True, slots=True)
+class Binding:
+    """A signal bound to a field (or target), with its conversion."""
+
+    signal: Signal
+    target: str
+    conversion: Conversion
+    sign_from_gear: bool = False
+    absolute: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class DecodedFrame:
+    """A received frame after its integrity checks."""
+
+    values: dict[str, float]
+    enable: bool | None
+    counter: int | None
+    checksum_ok: bool
+
+
+class EncodeMismatchError(Exception):
+    """The encoded frame decodes to something other than what was meant: it is not sent."""
+
+
+def _raw_range(signal: Signal) -> tuple[float, float]:
+    """Physical range that the signal's bits can hold."""
+    if signal.is_float:
+        return -math.inf, math.inf
+    if signal.is_signed:
+        lo, hi = -(1 << (signal.length - 1)), (1 << (signal.length - 1)) - 1
+    else:
+        lo, hi = 0, (1 << signal.length) - 1
+    a, b = lo * signal.scale + signal.offset, hi * signal.scale + signal.offset
+    return min(a, b), max(a, b)
+
+
+def physical_range(signal: Signal) -> tuple[float, float]:
+    """The range a value of ``signal`` is clamped to: the DBC's, within what the bits hold."""
+    lo, hi = _raw_range(signal)
+    if signal.minimum is not None:
+        lo = max(lo, signal.minimum)
+    if signal.maximum is not None:
+        hi = min(hi, signal.maximum)
+    return lo, hi
+
+
+def _signal_mask(signal: Signal, length: int) -> bytes:
+    """The bytes of a frame with only ``signal``'s bits set."""
+    mask = bytearray(length)
+    pos = signal.start
+    for _ in range(signal.length):
+        mask[pos // 8] |= 1 << (pos % 8)
+        if signal.byte_order == "little_endian":
+            pos += 1
+        elif pos % 8 == 0:
+            pos += 15  # Motorola: from the lowest bit of a byte to the highest of the next
+        else:
+            pos -= 1
+    return bytes(mask)
+
+
+def _neutral(signal: Signal) -> float:
+    if isinstance(signal.initial, int | float):
+        return float(signal.initial) * signal.scale + signal.offset
+    lo, hi = physical_range(signal)
+    return min(max(lo, 0.0), hi)
+
+
+class MessageCodec:
+    """Encodes and decodes one mapped message, with its counter, checksum and enable bit.
+
+    The gateway encodes the messages it sends and decodes those it receives; the simulated
+    vehicle does the opposite with the same codecs, so both sides follow one mapping.
+    """
+
+    def __init__(
+        self,
+        spec: MessageSpec,
+        message: Message,
+        bindings: list[Binding],
+        constants: dict[str, float],
+    ) -> None:
+        self.spec = spec
+        self.message = message
+        self.name: str = message.name
+        self.frame_id: int = message.frame_id
+        self.is_extended: bool = message.is_extended_frame
+        self.length: int = message.length
+        self.cycle_ms = spec.cycle_ms
+        self.bindings = bindings
+        self.constants = constants
+        self.enable_signal = spec.enable
+        self.counter_signal = spec.counter
+        counter = message.get_signal_by_name(spec.counter) if spec.counter else None
+        self.counter_bits: int = counter.length if counter is not None else 0
+        self.checksum_signal = spec.checksum.signal if spec.checksum else None
+        self.checksum_kind = spec.checksum.kind if spec.checksum else ChecksumKind.NONE
+        self._checksum_mask = b""
+        self._checksum_width = 0
+        if self.checksum_signal is not None:
+            sig = message.get_signal_by_name(self.checksum_signal)
+            self._checksum_mask = _signal_mask(sig, self.length)
+            self._checksum_width = sig.length
+        self._active = self._active_signals()
+        self._tolerance = {
+            b.signal.name: abs(b.signal.scale) / 2 + 1e-9 for b in bindings if not b.signal.is_float
+        }
+        self.targets = frozenset(b.target for b in bindings)
+
+    def _active_signals(self) -> list[Signal]:
+        """The signals to encode: all, or those of the multiplexer values fixed by constants."""
+        active = []
+        for sig in self.message.signals:
+            mux = sig.multiplexer_signal
+            if mux is not None and sig.multiplexer_ids is not None:
+                chosen = self.constants.get(mux)
+                if chosen is None or round(chosen) not in sig.multiplexer_ids:
+                    continue
+            active.append(sig)
+        return active
+
+    def checksum(self, data: bytes) -> int:
+        """The checksum of a frame, computed with the checksum signal's bits cleared."""
+        cleared = bytes(b & ~m & 0xFF for b, m in zip(data, self._checksum_mask, strict=True))
+        value = CHECKSUMS[self.checksum_kind](cleared)
+        return value & ((1 << self._checksum_width) - 1)
+
+    def encode(self, values: Mapping[str, float], *, enable: bool, counter: int) -> bytes:
+        """Encode field values (clamped to each signal's range) with integrity fields.
+
+        Raises :class:`EncodeMismatchError` when the bytes do not decode back to the values.
+        """
+        physical: dict[str, float] = {sig.name: _neutral(sig) for sig in self._active}
+        physical.update(self.constants)
+        if self.enable_signal:
+            physical[self.enable_signal] = 1.0 if enable else 0.0
+        if self.counter_signal:
+            physical[self.counter_signal] = float(counter % (1 << self.counter_bits))
+        for b in self.bindings:
+            value = values.get(b.target)
+            if value is None:
+                continue
+            p = b.conversion.to_physical(abs(value) if b.absolute or b.sign_from_gear else value)
+            if p is None or not math.isfinite(p):
+                continue
+            lo, hi = physical_range(b.signal)
+            physical[b.signal.name] = min(max(lo, p), hi)
+        if self.checksum_signal:
+            physical[self.checksum_signal] = 0.0
+        data = self._encode(physical)
+        if self.checksum_signal and self.checksum_kind is not ChecksumKind.NONE:
+            physical[self.checksum_signal] = float(self.checksum(data))
+            data = self._encode(physical)
+        self._verify(data, physical)
+        return data
+
+    def _encode(self, physical: dict[str, float]) -> bytes:
+        try:
+            return bytes(self.message.encode(physical, scaling=True, strict=True))
+        except (cantools.database.EncodeError, ValueError, KeyError) as err:
+            msg = f"{self.name}: {err}"
+            raise EncodeMismatchError(msg) from err
+
+    def _decode(self, data: bytes) -> dict[str, float]:
+        raw = self.message.decode(data, decode_choices=False, scaling=True)
+        assert isinstance(raw, dict)  # noqa: S101 (not a container message: checked at load)
+        return {k: float(v) for k, v in raw.items() if isinstance(v, int | float)}
+
+    def _verify(self, data: bytes, physical: dict[str, float]) -> None:
+        """Judge the bytes sent: decode them and compare with what was meant."""
+        back = self._decode(data)
+        for name, tol in self._tolerance.items():
+            got = back[name]
+            if abs(got - physical[name]) > tol:
+                msg = f"{self.name}.{name}: meant {physical[name]}, the bytes say {got}"
+                raise EncodeMismatchError(msg)
+
+    def decode(self, data: bytes) -> DecodedFrame:
+        """Decode a frame of the right length; integrity is reported, not enforced."""
+        raw = self._decode(data)
+        values = {
+            b.target: b.conversion.from_physical(raw[b.signal.name])
+            for b in self.bindings
+            if b.signal.name in raw
+        }
+        enable = bool(raw[self.enable_signal]) if self.enable_signal else None
+        counter = round(raw[self.counter_signal]) if self.counter_signal else None
+        ok = True
+        if self.checksum_signal and self.checksum_kind is not ChecksumKind.NONE:
+            ok = round(raw[self.checksum_signal]) == self.checksum(data)
+        return DecodedFrame(values, enable, counter, ok)
+
+
+@dataclass(frozen=True)
+class VehicleMapping:
+    """A loaded, validated mapping: its platform settings and the codecs of its messages."""
+
+    path: Path
+    dbc_path: Path
+    platform: PlatformSpec
+    tx: tuple[MessageCodec, ...]
+    rx: tuple[MessageCodec, ...]
+
+    def tx_fields(self, kind: str) -> frozenset[str]:
+        """The fields of a command kind that some sent message carries."""
+        return frozenset(b.target for c in self.tx if c.spec.command == kind for b in c.bindings)
+
+    def tx_codes(self, field: str) -> frozenset[int]:
+        """The enum values of a sent state field that the vehicle has a code for."""
+        out: set[int] = set()
+        for c in self.tx:
+            for b in c.bindings:
+                if b.target == field and b.conversion.codes is not None:
+                    out.update(b.conversion.codes)
+        return frozenset(out)
+
+
+# --- loading ---------------------------------------------------------------------------------
+
+
+class _Loader:
+    def __init__(self, path: Path, dbc_name: str) -> None:
+        self.path = path
+        self.dbc_name = dbc_name
+
+    def error(self, key: str, message: str) -> ConfigError:
+        return ConfigError(message, path=str(self.path), key=key)
+
+    def close(self, name: str, known: list[str]) -> str:
+        hint = difflib.get_close_matches(name, known, n=1)
+        return f" (did you mean {hint[0]!r}?)" if hint else ""
+
+    def message(self, db: cantools.database.can.Database, key: str, name: str) -> Message:
+        try:
+            return db.get_message_by_name(name)
+        except KeyError:
+            known = [m.name for m in db.messages]
+            raise self.error(
+                key, f"no message {name!r} in {self.dbc_name}{self.close(name, known)}"
+            ) from None
+
+    def signal(self, message: Message, key: str, name: str) -> Signal:
+        try:
+            return message.get_signal_by_name(name)
+        except KeyError:
+            known = [s.name for s in message.signals]
+            raise self.error(
+                key,
+                f"no signal {name!r} in message {message.name!r} of {self.dbc_name}"
+                f"{self.close(name, known)}",
+            ) from None
+
+    def fits(self, signal: Signal, key: str, value: float, what: str, *, dbc_range: bool) -> None:
+        # What is sent must fit the DBC's range (strict encoding); what is received only the
+        # bits, since a DBC's declared range can be narrower than its own value table.
+        lo, hi = physical_range(signal) if dbc_range else _raw_range(signal)
+        if not lo - 1e-9 <= value <= hi + 1e-9:
+            raise self.error(
+                key,
+                f"{what} {value:g} does not fit signal {signal.name!r} of {self.dbc_name} "
+                f"(range {lo:g} .. {hi:g})",
+            )
+
+    def codec(
+        self,
+        db: cantools.database.can.Database,
+        spec: MessageSpec,
+        key: str,
+        *,
+        tx: bool,
+        platform: PlatformSpec,
+    ) -> MessageCodec:
+        message = self.message(db, f"{key}.message", spec.message)
+        if tx and spec.command is None:
+            raise self.error(
+                f"{key}.command",
+                "a sent message needs command = 'control' | 'raw' | 'state' | 'heartbeat'",
+            )
+        if not tx:
+            for attr in ("command", "enable"):
+                if getattr(spec, attr) is not None:
+                    raise self.error(f"{key}.{attr}", "only sent messages have this key")
+        for attr in ("enable", "counter"):
+            name = getattr(spec, attr)
+            if name is not None:
+                self.signal(message, f"{key}.{attr}", name)
+        if spec.checksum is not None:
+            self.signal(message, f"{key}.checksum.signal", spec.checksum.signal)
+        bindings: list[Binding] = []
+        constants: dict[str, float] = {}
+        allowed = TX_FIELDS[spec.command] if tx and spec.command else RX_TARGETS
+        for sig_name, raw_spec in spec.signals.items():
+            skey = f"{key}.signals.{sig_name}"
+            signal = self.signal(message, skey, sig_name)
+            sspec = SignalSpec(field=raw_spec) if isinstance(raw_spec, str) else raw_spec
+            if (sspec.field is None) == (sspec.value is None):
+                raise self.error(skey, "give exactly one of field or value")
+            if sspec.value is not None:
+                self.fits(signal, f"{skey}.value", sspec.value, "value", dbc_range=True)
+                constants[sig_name] = sspec.value
+                continue
+            target = sspec.field
+            assert target is not None  # noqa: S101 (checked just above)
+            if target not in allowed and (tx or not _RX_OPEN.match(target)):
+                kind = f"{spec.command} messages" if tx else "received messages"
+                known = sorted(allowed)
+                raise self.error(
+                    f"{skey}.field",
+                    f"unknown field {target!r} for {kind}{self.close(target, known)}",
+                )
+            bindings.append(
+                Binding(
+                    signal,
+                    target,
+                    self.conversion(signal, sspec, target, skey, platform),
+                    sign_from_gear=sspec.sign_from_gear,
+                    absolute=sspec.absolute,
+                )
+            )
+        return MessageCodec(spec, message, bindings, constants)
+
+    def conversion(
+        self, signal: Signal, spec: SignalSpec, target: str, key: str, platform: PlatformSpec
+    ) -> Conversion:
+        enum = ENUMS.get(target)
+        if spec.map is not None and enum is None:
+            raise self.error(f"{key}.map", f"{target!r} is not an enum field: no map")
+        if enum is not None:
+            codes: dict[int, int] = {}
+            if spec.map is None:
+                codes = {int(m): int(m) for m in enum}
+            else:
+                for name, code in spec.map.items():
+                    try:
+                        member = enum[name]
+                    except KeyError:
+                        known = [m.name for m in enum]
+                        raise self.error(
+                            f"{key}.map.{name}",
+                            f"not a {enum.__name__} value{self.close(name, known)}; "
+                            f"known: {', '.join(known)}",
+                        ) from None
+                    codes[int(member)] = code
+            for value, code in codes.items():
+                self.fits(
+                    signal,
+                    f"{key}.map",
+                    code,
+                    f"code of {enum(value).name}",
+                    dbc_range=not target.startswith("state."),
+                )
+            required = _REQUIRED.get(target, frozenset())
+            missing = sorted(required - set(codes))
+            if missing and spec.map is not None:
+                names = ", ".join(enum(v).name for v in missing)
+                raise self.error(f"{key}.map", f"no code for {names}")
+            names_of: dict[int, int] = {}
+            for value, code in codes.items():
+                names_of.setdefault(code, value)
+            return Conversion(codes=codes, names=names_of)
+        factor = spec.scale * (-1.0 if spec.invert else 1.0)
+        if spec.steering_ratio:
+            factor *= platform.steering_ratio
+        if spec.degrees:
+            factor *= 180.0 / math.pi
+        if factor == 0:
+            raise self.error(f"{key}.scale", "must not be 0")
+        return Conversion(factor=factor, offset=spec.offset)
+
+
+def load_dbc(path: Path) -> cantools.database.can.Database:
+    """Load a DBC strictly; any problem is a DbcError naming the file."""
+    try:
+        db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+    except FileNotFoundError as err:
+        msg = f"{path}: DBC not found"
+        raise DbcError(msg) from err
+    except Exception as err:  # cantools raises many kinds for a bad file
+        msg = f"{path}: not a valid DBC: {err}"
+        raise DbcError(msg) from err
+    if not isinstance(db, cantools.database.can.Database):  # pragma: no cover - dbc format
+        msg = f"{path}: not a CAN database"
+        raise DbcError(msg)
+    return db
+
+
+def load_mapping(path: str | Path, dbc: str | Path | None = None) -> VehicleMapping:
+    """Load and validate a mapping file; ``dbc`` overrides the DBC path it names."""
+    path = Path(path)
+    try:
+        spec = msgspec.toml.decode(path.read_bytes(), type=MappingSpec)
+    except OSError as err:
+        raise ConfigError(f"cannot read: {err.strerror or err}", path=str(path)) from err
+    except msgspec.ValidationError as err:
+        text = str(err)
+        where = re.search(r" - at `\$([^`]*)`$", text)
+        key = where[1].lstrip(".") if where else None
+        message = text[: where.start()] if where else text
+        raise ConfigError(message, path=str(path), key=key) from err
+    except msgspec.DecodeError as err:
+        raise ConfigError(f"not valid TOML: {err}", path=str(path)) from err
+    dbc_path = Path(dbc) if dbc is not None else (path.parent / spec.platform.dbc)
+    try:
+        db = load_dbc(dbc_path)
+    except DbcError as err:
+        raise ConfigError(str(err), path=str(path), key="platform.dbc") from err
+    loader = _Loader(path, dbc_path.name)
+    tx = tuple(
+        loader.codec(db, m, f"tx[{i}]", tx=True, platform=spec.platform)
+        for i, m in enumerate(spec.tx)
+    )
+    rx = tuple(
+        loader.codec(db, m, f"rx[{i}]", tx=False, platform=spec.platform)
+        for i, m in enumerate(spec.rx)
+    )
+    seen: dict[str, str] = {}
+    for key, codec in [(f"tx[{i}]", c) for i, c in enumerate(tx)] + [
+        (f"rx[{i}]", c) for i, c in enumerate(rx)
+    ]:
+        if codec.name in seen:
+            raise loader.error(
+                f"{key}.message", f"message {codec.name!r} is already mapped at {seen[codec.name]}"
+            )
+        seen[codec.name] = key
+    return VehicleMapping(path, dbc_path, spec.platform, tx, rx)
