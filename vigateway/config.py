@@ -1,7 +1,9 @@
 """Configuration files: TOML, validated with msgspec; a mistake names the file and the key.
 
-One file per deployment. Its ``[safety]`` section sets the safety state machine: every key of
-:class:`~vigateway.safety.StateMachineConfig` (limits as inline tables
+One file per deployment, with the sections ``[platform]`` (name, mapping, dbc), ``[bus]``
+(python-can interface, channel, bitrate, fd), ``[node]`` (features) and ``[safety]``. File names
+are relative to the config file. The ``[safety]`` section sets the safety state machine: every
+key of :class:`~vigateway.safety.StateMachineConfig` (limits as inline tables
 ``{min = .., max = .., threshold = ..}``), plus ``on_violation`` and ``raise_on``. A key left out
 keeps its default; ``configs/example.toml`` lists every key with its default. Unknown keys, wrong
 types and out-of-range values are a :class:`~vigateway.errors.ConfigError` such as::
@@ -11,15 +13,17 @@ types and out-of-range values are a :class:`~vigateway.errors.ConfigError` such 
 
 from __future__ import annotations
 
-import difflib
 import re
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
 
+from vigateway import _toml
+from vigateway.bus import BusSettings
 from vigateway.errors import ConfigError
+from vigateway.platforms.base import ViFeature
 from vigateway.safety import (
     PROBLEMATIC_REPORTS,
     Limits,
@@ -56,7 +60,36 @@ SafetySection = msgspec.defstruct(
 )
 
 
+class PlatformSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[platform]``: which vehicle, and the files that describe it."""
+
+    name: str = "reference"
+    mapping: str | None = None
+    """Mapping file, relative to this file (default: the platform's own)."""
+    dbc: str | None = None
+    """DBC file, relative to this file (default: the one the mapping names)."""
+
+
+class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[bus]``: the python-can bus to open."""
+
+    interface: str = "virtual"
+    channel: str = "vigateway"
+    bitrate: Annotated[int, msgspec.Meta(gt=0)] | None = None
+    fd: bool = False
+
+
+class NodeSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[node]``: the gateway node."""
+
+    features: list[ViFeature] = msgspec.field(default_factory=list)
+    """Optional features to use; each must be supported by the platform."""
+
+
 class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    platform: PlatformSection = msgspec.field(default_factory=PlatformSection)
+    bus: BusSection = msgspec.field(default_factory=BusSection)
+    node: NodeSection = msgspec.field(default_factory=NodeSection)
     safety: SafetySection = msgspec.field(default_factory=SafetySection)  # type: ignore[valid-type]
 
 
@@ -70,38 +103,26 @@ class SafetySettings:
 
 
 @dataclass(frozen=True, slots=True)
+class PlatformSettings:
+    """Which platform, with its files resolved against the config file's folder."""
+
+    name: str = "reference"
+    mapping: Path | None = None
+    dbc: Path | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """A validated configuration file."""
 
     safety: SafetySettings
+    platform: PlatformSettings = field(default_factory=PlatformSettings)
+    bus: BusSettings = field(default_factory=BusSettings)
+    features: frozenset[ViFeature] = frozenset()
+    path: Path | None = None
 
 
-_SECTIONS: dict[str, type[msgspec.Struct]] = {"": _File, "safety": SafetySection}
-_CHOICES: dict[str, list[str]] = {
-    "safety.on_violation": ["warn", "raise"],
-    "safety.raise_on": [r.value for r in StateMachineReport],
-}
-_AT = re.compile(r"^(?P<message>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.DOTALL)
-_UNKNOWN = re.compile(r"^Object contains unknown field `(?P<name>[^`]+)`$")
 _FIELD = re.compile(r"^(?:StateMachineConfig|Limits)\.(?P<name>\w+)")
-
-
-def _translate(err: msgspec.ValidationError, path: str) -> ConfigError:
-    match = _AT.match(str(err))
-    message, at = (match["message"], match["path"]) if match else (str(err), None)
-    key = (at or "").lstrip(".")
-    unknown = _UNKNOWN.match(message)
-    if unknown:
-        name = unknown["name"]
-        section = _SECTIONS.get(key)
-        known = list(section.__struct_fields__) if section is not None else []
-        hint = difflib.get_close_matches(name, known, n=1)
-        suffix = f" (did you mean {hint[0]!r}?)" if hint else f" (known keys: {', '.join(known)})"
-        return ConfigError("unknown key" + suffix, path=path, key=f"{key}.{name}".lstrip("."))
-    allowed = _CHOICES.get(re.sub(r"\[\d+\]$", "", key))
-    if allowed and message.startswith("Invalid enum value"):
-        message += f" (allowed: {', '.join(repr(a) for a in allowed)})"
-    return ConfigError(message, path=path, key=key or None)
 
 
 def _limits(section: LimitsSection, path: str, key: str) -> Limits:
@@ -123,23 +144,38 @@ def _safety(section: msgspec.Struct, path: str) -> SafetySettings:
         machine = StateMachineConfig(**values)
     except ValueError as err:
         text = str(err)
-        field = _FIELD.match(text)
-        key = f"safety.{field['name']}" if field else "safety"
+        named = _FIELD.match(text)
+        key = f"safety.{named['name']}" if named else "safety"
         raise ConfigError(_FIELD.sub(r"\g<name>", text), path=path, key=key) from err
     chosen = getattr(section, "raise_on")  # noqa: B009 (a field of a generated struct)
     raise_on = PROBLEMATIC_REPORTS if chosen is msgspec.UNSET else frozenset(chosen)
     return SafetySettings(machine, getattr(section, "on_violation"), raise_on)  # noqa: B009
 
 
-def parse_config(text: str | bytes, path: str = "<config>") -> Config:
-    """Validate a configuration document; ``path`` names it in errors."""
-    try:
-        raw = msgspec.toml.decode(text, type=_File)
-    except msgspec.ValidationError as err:
-        raise _translate(err, path) from err
-    except msgspec.DecodeError as err:
-        raise ConfigError(f"not valid TOML: {err}", path=path) from err
-    return Config(safety=_safety(raw.safety, path))
+def _resolve(base: Path | None, name: str | None) -> Path | None:
+    if name is None:
+        return None
+    path = Path(name)
+    return path if path.is_absolute() or base is None else base / path
+
+
+def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = None) -> Config:
+    """Validate a configuration document.
+
+    ``path`` names it in errors; ``base`` is the folder its relative file names start from.
+    """
+    raw = _toml.decode(text, _File, path)
+    platform = PlatformSettings(
+        raw.platform.name, _resolve(base, raw.platform.mapping), _resolve(base, raw.platform.dbc)
+    )
+    bus = BusSettings(raw.bus.interface, raw.bus.channel, raw.bus.bitrate, raw.bus.fd)
+    return Config(
+        safety=_safety(raw.safety, path),
+        platform=platform,
+        bus=bus,
+        features=frozenset(raw.node.features),
+        path=Path(path) if base is not None else None,
+    )
 
 
 def load_config(path: str | Path) -> Config:
@@ -149,4 +185,4 @@ def load_config(path: str | Path) -> Config:
         data = Path(path).read_bytes()
     except OSError as err:
         raise ConfigError(f"cannot read: {err.strerror or err}", path=name) from err
-    return parse_config(data, name)
+    return parse_config(data, name, base=Path(path).parent)

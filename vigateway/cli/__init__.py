@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from vigateway import __version__
-from vigateway.cli import demo
+from vigateway.cli import check, demo, sim
 from vigateway.errors import VigatewayError
 
-_SUBCOMMANDS = (demo,)
+_SUBCOMMANDS = (demo, check, sim)
 
 
 def build_parser() -> argparse.ArgumentParser:

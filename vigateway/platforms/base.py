@@ -100,6 +100,22 @@ class PlatformInterface(ABC):
     name: ClassVar[str] = ""
     supported_features: ClassVar[frozenset[ViFeature]] = frozenset()
 
+    @classmethod
+    def create(
+        cls, send: FrameSender, *, mapping: Path | None = None, dbc: Path | None = None
+    ) -> PlatformInterface:
+        """Build the platform around ``send``.
+
+        ``mapping`` and ``dbc`` are for platforms described by files; the default ignores them
+        and calls ``cls(send)``.
+        """
+        del mapping, dbc
+        return cls(send)  # type: ignore[call-arg]
+
+    def features(self) -> frozenset[ViFeature]:
+        """The features this platform supports (the class's, unless it knows better)."""
+        return type(self).supported_features
+
     @abstractmethod
     def send_control_command(self, command: ControlCommand) -> PlatformStatus:
         """Send a (safe) control command of any kind; UNSUPPORTED if this platform has none."""

@@ -149,6 +149,13 @@ class DbcPlatform(PlatformInterface):
             raise ConfigError(msg, path=str(mapping.path))
 
     @classmethod
+    def create(
+        cls, send: FrameSender, *, mapping: Path | None = None, dbc: Path | None = None
+    ) -> DbcPlatform:
+        """Build from a mapping file (default: the platform's own) and an optional DBC path."""
+        return cls.from_files(send, mapping, dbc)
+
+    @classmethod
     def from_files(
         cls, send: FrameSender, mapping: str | Path | None = None, dbc: str | Path | None = None
     ) -> Self:

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -51,6 +52,7 @@ import cantools
 import msgspec
 from cantools.database.can import Message, Signal
 
+from vigateway import _toml
 from vigateway.errors import ConfigError, DbcError
 from vigateway.messages import Blinker, Gear, Headlight, Mode, ReportedMode, Wiper
 from vigateway.platforms.integrity import CHECKSUMS, ChecksumKind
@@ -340,6 +342,12 @@ class MessageCodec:
         value = CHECKSUMS[self.checksum_kind](cleared)
         return value & ((1 << self._checksum_width) - 1)
 
+    def corrupt_checksum(self, data: bytes) -> bytes:
+        """The frame with its checksum bits inverted (fault injection); as it is without one."""
+        if not self._checksum_mask:
+            return data
+        return bytes(b ^ m for b, m in zip(data, self._checksum_mask, strict=True))
+
     def encode(self, values: Mapping[str, float], *, enable: bool, counter: int) -> bytes:
         """Encode field values (clamped to each signal's range) with integrity fields.
 
@@ -588,7 +596,7 @@ def load_dbc(path: Path) -> cantools.database.can.Database:
     try:
         db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except FileNotFoundError as err:
-        msg = f"{path}: DBC not found"
+        msg = f"{path}: DBC not found (set [platform] dbc in the config, or give --dbc)"
         raise DbcError(msg) from err
     except Exception as err:  # cantools raises many kinds for a bad file
         msg = f"{path}: not a valid DBC: {err}"
@@ -602,19 +610,10 @@ def load_dbc(path: Path) -> cantools.database.can.Database:
 def load_mapping(path: str | Path, dbc: str | Path | None = None) -> VehicleMapping:
     """Load and validate a mapping file; ``dbc`` overrides the DBC path it names."""
     path = Path(path)
-    try:
-        spec = msgspec.toml.decode(path.read_bytes(), type=MappingSpec)
-    except OSError as err:
-        raise ConfigError(f"cannot read: {err.strerror or err}", path=str(path)) from err
-    except msgspec.ValidationError as err:
-        text = str(err)
-        where = re.search(r" - at `\$([^`]*)`$", text)
-        key = where[1].lstrip(".") if where else None
-        message = text[: where.start()] if where else text
-        raise ConfigError(message, path=str(path), key=key) from err
-    except msgspec.DecodeError as err:
-        raise ConfigError(f"not valid TOML: {err}", path=str(path)) from err
-    dbc_path = Path(dbc) if dbc is not None else (path.parent / spec.platform.dbc)
+    spec = _toml.read(path, MappingSpec)
+    dbc_path = (
+        Path(dbc) if dbc is not None else Path(os.path.normpath(path.parent / spec.platform.dbc))
+    )
     try:
         db = load_dbc(dbc_path)
     except DbcError as err:

@@ -1,0 +1,110 @@
+"""TOML files decoded with msgspec into typed structs; errors name the file and the key.
+
+Shared by the configuration and the mapping loaders: a validation error becomes a
+:class:`~vigateway.errors.ConfigError` with the key path (``tx[0].signals.AccelCmd``), a
+"did you mean" for an unknown key, and the allowed values for a bad choice.
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+import types
+from enum import Enum
+from pathlib import Path
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin
+
+import msgspec
+
+from vigateway.errors import ConfigError
+
+T = TypeVar("T")
+
+_AT = re.compile(r"^(?P<message>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.DOTALL)
+_UNKNOWN = re.compile(r"^Object contains unknown field `(?P<name>[^`]+)`$")
+_PARTS = re.compile(r"[^.\[\]]+|\[\d+\]")
+
+
+def _unwrap(tp: Any) -> list[Any]:  # noqa: ANN401 (a typing construct of any kind)
+    """The alternatives of a union (or the type itself), with Annotated stripped."""
+    origin = get_origin(tp)
+    if origin is Union or origin is types.UnionType:
+        return [t for a in get_args(tp) for t in _unwrap(a)]
+    if origin is not None and hasattr(tp, "__metadata__"):  # Annotated[...]
+        return _unwrap(get_args(tp)[0])
+    return [tp]
+
+
+def _type_at(root: type, key: str) -> Any:  # noqa: ANN401 (a typing construct of any kind)
+    """The declared type at a key path, or None when the path leaves the declared types."""
+    current: Any = root
+    for part in _PARTS.findall(key):
+        step = None
+        for alt in _unwrap(current):
+            origin = get_origin(alt)
+            if part.startswith("[") and origin is list:
+                step = get_args(alt)[0]
+            elif not part.startswith("[") and origin is dict:
+                step = get_args(alt)[1]
+            elif isinstance(alt, type) and issubclass(alt, msgspec.Struct):
+                fields = {f.encode_name: f.type for f in msgspec.structs.fields(alt)}
+                step = fields.get(part)
+            if step is not None:
+                break
+        if step is None:
+            return None
+        current = step
+    return current
+
+
+def _choices(tp: Any) -> list[str]:  # noqa: ANN401 (a typing construct of any kind)
+    out: list[str] = []
+    for alt in _unwrap(tp):
+        if get_origin(alt) is Literal:
+            out.extend(str(a) for a in get_args(alt))
+        elif isinstance(alt, type) and issubclass(alt, Enum):
+            out.extend(str(m.value) for m in alt)
+    return out
+
+
+def translate(err: msgspec.ValidationError, root: type, path: str) -> ConfigError:
+    """Turn a msgspec validation error into a ConfigError with the key and a hint."""
+    match = _AT.match(str(err))
+    message, at = (match["message"], match["path"]) if match else (str(err), None)
+    key = (at or "").lstrip(".")
+    unknown = _UNKNOWN.match(message)
+    if unknown:
+        name = unknown["name"]
+        known = [
+            f.encode_name
+            for alt in _unwrap(_type_at(root, key))
+            if isinstance(alt, type) and issubclass(alt, msgspec.Struct)
+            for f in msgspec.structs.fields(alt)
+        ]
+        hint = difflib.get_close_matches(name, known, n=1)
+        suffix = f" (did you mean {hint[0]!r}?)" if hint else f" (known keys: {', '.join(known)})"
+        full = f"{key}.{name}" if key else name
+        return ConfigError("unknown key" + suffix, path=path, key=full)
+    allowed = _choices(_type_at(root, key))
+    if allowed and message.startswith("Invalid enum value"):
+        message += f" (allowed: {', '.join(repr(a) for a in allowed)})"
+    return ConfigError(message, path=path, key=key or None)
+
+
+def decode(data: bytes | str, root: type[T], path: str) -> T:
+    """Decode a TOML document into ``root``; any mistake is a ConfigError naming ``path``."""
+    try:
+        return msgspec.toml.decode(data, type=root)
+    except msgspec.ValidationError as err:
+        raise translate(err, root, path) from err
+    except msgspec.DecodeError as err:
+        raise ConfigError(f"not valid TOML: {err}", path=path) from err
+
+
+def read(path: Path, root: type[T]) -> T:
+    """Read and decode a TOML file."""
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise ConfigError(f"cannot read: {err.strerror or err}", path=str(path)) from err
+    return decode(data, root, str(path))

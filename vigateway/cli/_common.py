@@ -1,0 +1,32 @@
+"""What several subcommands share: load a config and build its platform."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import can
+
+from vigateway.config import Config
+from vigateway.errors import BusError, ConfigError
+from vigateway.platforms.base import FrameSender, PlatformInterface, get_platform
+
+
+def no_bus(frame: can.Message) -> None:
+    """A sender for commands that must not send anything."""
+    msg = f"no bus here: 0x{frame.arbitration_id:X} not sent"
+    raise BusError(msg)
+
+
+def build_platform(config: Config, send: FrameSender, dbc: str | None = None) -> PlatformInterface:
+    """The platform a config names, with its files; check its configured features."""
+    settings = config.platform
+    cls = get_platform(settings.name)
+    platform = cls.create(
+        send, mapping=settings.mapping, dbc=Path(dbc) if dbc is not None else settings.dbc
+    )
+    unsupported = sorted(config.features - platform.features())
+    if unsupported:
+        where = str(config.path) if config.path else None
+        msg = f"the {settings.name} platform does not support {', '.join(unsupported)}"
+        raise ConfigError(msg, path=where, key="node.features")
+    return platform

@@ -1,0 +1,64 @@
+"""``vigateway check``: validate a config, its mapping and its DBC without any bus."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from vigateway.cli._common import build_platform, no_bus
+from vigateway.config import load_config
+from vigateway.errors import VigatewayError
+from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.mapping import MessageCodec
+
+
+def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``check``."""
+    parser = subparsers.add_parser(
+        "check", help="validate a config, its platform mapping and DBC (no bus needed)"
+    )
+    parser.add_argument("--config", required=True, metavar="FILE", help="the config to check")
+    parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
+    parser.set_defaults(func=_run)
+
+
+def _describe(codec: MessageCodec) -> str:
+    spec = codec.spec
+    parts = [f"every {codec.cycle_ms:g} ms"]
+    if spec.command:
+        parts.append(spec.command)
+    if spec.enable:
+        parts.append(f"enable {spec.enable}")
+    if spec.counter:
+        parts.append(f"counter {spec.counter} ({codec.counter_bits} bit)")
+    if spec.checksum:
+        parts.append(f"checksum {spec.checksum.signal} ({spec.checksum.kind})")
+    ident = f"0x{codec.frame_id:X}" + (" ext" if codec.is_extended else "")
+    return f"{codec.name} {ident}: {', '.join(parts)}"
+
+
+def _run(args: argparse.Namespace) -> int:
+    out = sys.stdout
+    try:
+        config = load_config(args.config)
+        platform = build_platform(config, no_bus, args.dbc)
+    except VigatewayError as err:
+        if args.debug:
+            raise
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out.write(f"config: {args.config}: ok\n")
+    out.write(f"platform: {config.platform.name} ({type(platform).__name__})\n")
+    if isinstance(platform, DbcPlatform):
+        out.write(f"mapping: {platform.mapping.path}\n")
+        out.write(f"dbc: {platform.mapping.dbc_path}\n")
+        for codec in platform.mapping.tx:
+            out.write(f"  sends    {_describe(codec)}\n")
+        for codec in platform.mapping.rx:
+            out.write(f"  receives {_describe(codec)}\n")
+    supported = ", ".join(sorted(platform.features())) or "none"
+    live = ", ".join(sorted(config.features)) or "none"
+    out.write(f"features supported: {supported}\n")
+    out.write(f"features live: {live}\n")
+    out.write(f"bus: {config.bus.interface} {config.bus.channel}\n")
+    return 0

@@ -1,0 +1,96 @@
+"""``vigateway sim``: run the simulated vehicle alone on a bus, for a gateway in another process.
+
+The vehicle follows the config's platform mapping from the vehicle side. Fault knobs make it
+misbehave from the start: a report that stops, freezes, or carries a bad checksum or counter; a
+stuck gear; a driver override.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import signal
+import sys
+
+from vigateway.bus import BusSettings, open_bus
+from vigateway.cli._common import build_platform, no_bus
+from vigateway.config import load_config
+from vigateway.errors import ConfigError
+from vigateway.platforms.dbc import DbcPlatform
+from vigateway.sim.ecu import Faults, SimEcu, serve
+
+_FAULTS = {
+    "silent": "stop sending this report",
+    "freeze": "send this report's last bytes again and again",
+    "bad_checksum": "corrupt this report's checksum",
+    "skip_counter": "skip a counter value in every frame of this report",
+}
+
+
+def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``sim``."""
+    parser = subparsers.add_parser("sim", help="run the simulated vehicle on a bus")
+    parser.add_argument("--config", required=True, metavar="FILE")
+    parser.add_argument("--interface", help="python-can interface (default: the config's)")
+    parser.add_argument("--channel", help="bus channel, e.g. vcan0 (default: the config's)")
+    parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
+    parser.add_argument(
+        "--duration", type=float, metavar="S", help="stop after S seconds (default: run until ^C)"
+    )
+    for name, text in _FAULTS.items():
+        parser.add_argument(
+            f"--{name.replace('_', '-')}", action="append", default=[], metavar="MESSAGE", help=text
+        )
+    parser.add_argument("--stuck-gear", action="store_true", help="ignore gear requests")
+    parser.add_argument("--driver-override", action="store_true", help="the driver holds control")
+    parser.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    platform = build_platform(config, no_bus, args.dbc)
+    if not isinstance(platform, DbcPlatform):
+        msg = f"the {config.platform.name} platform has no mapping to simulate"
+        raise ConfigError(msg, path=args.config, key="platform.name")
+    reports = [c.name for c in platform.mapping.rx]
+    faults = Faults()
+    for name in _FAULTS:
+        for message in getattr(args, name):
+            if message not in reports:
+                msg = f"--{name.replace('_', '-')}: no report {message!r}; reports: " + ", ".join(
+                    reports
+                )
+                raise ConfigError(msg)
+            getattr(faults, name.replace("freeze", "frozen")).add(message)
+    ecu = SimEcu(platform.mapping, faults=faults)
+    ecu.model.stuck_gear = args.stuck_gear
+    ecu.model.driver_override = args.driver_override
+    settings = BusSettings(
+        interface=args.interface or config.bus.interface,
+        channel=args.channel or config.bus.channel,
+        bitrate=config.bus.bitrate,
+        fd=config.bus.fd,
+    )
+    bus = open_bus(settings)
+    print(
+        f"simulated {config.platform.name} vehicle on {settings.interface} {settings.channel}"
+        + ("" if args.duration else " (Ctrl-C to stop)"),
+        file=sys.stderr,
+    )
+    try:
+        asyncio.run(_serve(bus, ecu, args.duration))
+    finally:
+        bus.shutdown()
+    return 0
+
+
+async def _serve(bus: object, ecu: SimEcu, duration: float | None) -> None:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    if duration is not None:
+        loop.call_later(duration, stop.set)
+    await serve(bus, ecu, stop)  # type: ignore[arg-type]
