@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import re
+import tomllib
 import types
 from enum import Enum
 from pathlib import Path
@@ -35,26 +36,58 @@ def _unwrap(tp: Any) -> list[Any]:  # noqa: ANN401 (a typing construct of any ki
     return [tp]
 
 
+def _step(current: Any, part: str) -> Any:  # noqa: ANN401 (a typing construct of any kind)
+    """The declared type one key further down, or None."""
+    for alt in _unwrap(current):
+        origin = get_origin(alt)
+        if part.startswith("[") and origin is list:
+            return get_args(alt)[0]
+        if not part.startswith("[") and origin is dict:
+            return get_args(alt)[1]
+        if isinstance(alt, type) and issubclass(alt, msgspec.Struct):
+            fields = {f.encode_name: f.type for f in msgspec.structs.fields(alt)}
+            if part in fields:
+                return fields[part]
+    return None
+
+
 def _type_at(root: type, key: str) -> Any:  # noqa: ANN401 (a typing construct of any kind)
     """The declared type at a key path, or None when the path leaves the declared types."""
     current: Any = root
     for part in _PARTS.findall(key):
-        step = None
-        for alt in _unwrap(current):
-            origin = get_origin(alt)
-            if part.startswith("[") and origin is list:
-                step = get_args(alt)[0]
-            elif not part.startswith("[") and origin is dict:
-                step = get_args(alt)[1]
-            elif isinstance(alt, type) and issubclass(alt, msgspec.Struct):
-                fields = {f.encode_name: f.type for f in msgspec.structs.fields(alt)}
-                step = fields.get(part)
-            if step is not None:
-                break
-        if step is None:
+        current = _step(current, part)
+        if current is None:
             return None
-        current = step
     return current
+
+
+def _name_dict_keys(raw: Any, root: type, at: str) -> str:  # noqa: ANN401 (a TOML document)
+    """Replace msgspec's ``[...]`` for a dict key by the key whose value fails to convert."""
+    out: list[str] = []
+    node, current = raw, root
+    for part in re.findall(r"\[\.\.\.\]|\[\d+\]|[^.\[\]]+", at):
+        if part == "[...]":
+            value_type = _step(current, "key")
+            bad = None
+            for name, value in node.items() if isinstance(node, dict) else ():
+                try:
+                    msgspec.convert(value, value_type)
+                except msgspec.ValidationError:
+                    bad = name
+                    break
+            if bad is None:
+                return ".".join(out) + "".join(["[...]"])
+            out.append(str(bad))
+            node, current = node[bad], value_type
+            continue
+        if part.startswith("["):
+            node = node[int(part[1:-1])] if isinstance(node, list) else None
+            out[-1] += part
+        else:
+            node = node.get(part) if isinstance(node, dict) else None
+            out.append(part)
+        current = _step(current, part)
+    return ".".join(out)
 
 
 def _choices(tp: Any) -> list[str]:  # noqa: ANN401 (a typing construct of any kind)
@@ -67,11 +100,18 @@ def _choices(tp: Any) -> list[str]:  # noqa: ANN401 (a typing construct of any k
     return out
 
 
-def translate(err: msgspec.ValidationError, root: type, path: str) -> ConfigError:
+def translate(
+    err: msgspec.ValidationError,
+    root: type,
+    path: str,
+    raw: Any = None,  # noqa: ANN401 (the TOML document, to name dict keys)
+) -> ConfigError:
     """Turn a msgspec validation error into a ConfigError with the key and a hint."""
     match = _AT.match(str(err))
     message, at = (match["message"], match["path"]) if match else (str(err), None)
     key = (at or "").lstrip(".")
+    if "[...]" in key and raw is not None:
+        key = _name_dict_keys(raw, root, key)
     unknown = _UNKNOWN.match(message)
     if unknown:
         name = unknown["name"]
@@ -94,11 +134,13 @@ def translate(err: msgspec.ValidationError, root: type, path: str) -> ConfigErro
 def decode(data: bytes | str, root: type[T], path: str) -> T:
     """Decode a TOML document into ``root``; any mistake is a ConfigError naming ``path``."""
     try:
-        return msgspec.toml.decode(data, type=root)
-    except msgspec.ValidationError as err:
-        raise translate(err, root, path) from err
-    except msgspec.DecodeError as err:
+        raw = tomllib.loads(data.decode() if isinstance(data, bytes) else data)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"not valid TOML: {err}", path=path) from err
+    try:
+        return msgspec.convert(raw, root)
+    except msgspec.ValidationError as err:
+        raise translate(err, root, path, raw) from err
 
 
 def read(path: Path, root: type[T]) -> T:

@@ -21,8 +21,9 @@ A signal's physical value (in the DBC's units) is ``field * scale * (-1 if inver
 (steering_ratio if steering_ratio) * (180/pi if degrees) + offset`` (of ``|field|`` with
 ``absolute``); received values go the other way, and ``sign_from_gear`` makes a speed negative
 while the vehicle reports Reverse. ``map`` turns enum names into the vehicle's codes (and back,
-the first name of a code winning). Unmapped signals are sent at their DBC initial value, or the
-value nearest zero.
+the first name of a code winning; an enum field carried by several signals, such as low and high
+beam, is received as the highest value they decode to). Unmapped signals are sent at their DBC
+initial value, or the value nearest zero.
 
 Fields of sent messages, by command kind: control ``accel_mps2 speed_mps steer_rad
 steer_rate_radps jerk_mps3 rear_steer_rad curvature``; raw ``throttle brake steer rear_steer``;
@@ -401,11 +402,15 @@ class MessageCodec:
     def decode(self, data: bytes) -> DecodedFrame:
         """Decode a frame of the right length; integrity is reported, not enforced."""
         raw = self._decode(data)
-        values = {
-            b.target: b.conversion.from_physical(raw[b.signal.name])
-            for b in self.bindings
-            if b.signal.name in raw
-        }
+        values: dict[str, float] = {}
+        for b in self.bindings:
+            if b.signal.name not in raw:
+                continue
+            value = b.conversion.from_physical(raw[b.signal.name])
+            if b.conversion.codes is not None and b.target in values:
+                # One enum field in several signals (low and high beam): the highest wins.
+                value = max(value, values[b.target])
+            values[b.target] = value
         enable = bool(raw[self.enable_signal]) if self.enable_signal else None
         counter = round(raw[self.counter_signal]) if self.counter_signal else None
         ok = True
@@ -619,6 +624,16 @@ def load_mapping(path: str | Path, dbc: str | Path | None = None) -> VehicleMapp
     except DbcError as err:
         raise ConfigError(str(err), path=str(path), key="platform.dbc") from err
     loader = _Loader(path, dbc_path.name)
+    seen: dict[str, str] = {}
+    keyed = [(f"tx[{i}]", m) for i, m in enumerate(spec.tx)]
+    keyed += [(f"rx[{i}]", m) for i, m in enumerate(spec.rx)]
+    for key, message in keyed:
+        if message.message in seen:
+            raise loader.error(
+                f"{key}.message",
+                f"message {message.message!r} is already mapped at {seen[message.message]}",
+            )
+        seen[message.message] = key
     tx = tuple(
         loader.codec(db, m, f"tx[{i}]", tx=True, platform=spec.platform)
         for i, m in enumerate(spec.tx)
@@ -627,13 +642,4 @@ def load_mapping(path: str | Path, dbc: str | Path | None = None) -> VehicleMapp
         loader.codec(db, m, f"rx[{i}]", tx=False, platform=spec.platform)
         for i, m in enumerate(spec.rx)
     )
-    seen: dict[str, str] = {}
-    for key, codec in [(f"tx[{i}]", c) for i, c in enumerate(tx)] + [
-        (f"rx[{i}]", c) for i, c in enumerate(rx)
-    ]:
-        if codec.name in seen:
-            raise loader.error(
-                f"{key}.message", f"message {codec.name!r} is already mapped at {seen[codec.name]}"
-            )
-        seen[codec.name] = key
     return VehicleMapping(path, dbc_path, spec.platform, tx, rx)

@@ -75,9 +75,13 @@ class SimEcu:
 
     # --- commands in ---------------------------------------------------------------------------
 
+    def codec_for(self, frame: can.Message) -> MessageCodec | None:
+        """The command codec of a frame's id, if it is one of the gateway's messages."""
+        return self._commands.get((frame.arbitration_id, frame.is_extended_id))
+
     def receive(self, frame: can.Message, now_ns: int) -> bool:
         """Take one frame from the bus; return whether it was a good command frame."""
-        codec = self._commands.get((frame.arbitration_id, frame.is_extended_id))
+        codec = self.codec_for(frame)
         if codec is None:
             self.counts["not_a_command"] += 1
             return False

@@ -1,0 +1,245 @@
+"""Bad mappings, bad DBCs and bad frames: each a clear error or a counted rejection."""
+
+from __future__ import annotations
+
+import uuid
+from pathlib import Path
+
+import can
+import pytest
+
+from vigateway.bus import BusSender
+from vigateway.errors import ConfigError
+from vigateway.platforms.base import PlatformStatus
+from vigateway.platforms.dbc import GenericDbcPlatform
+from vigateway.platforms.mapping import load_mapping
+
+from .rig import ROOT
+
+DBC = (ROOT / "dbc" / "vigateway_dbw.dbc").as_posix()
+
+GOOD = f'''
+[platform]
+name = "test"
+dbc = "{DBC}"
+
+[[tx]]
+message = "VGW_ControlCmd"
+command = "control"
+cycle_ms = 20
+enable = "EnableCmd"
+counter = "Counter"
+checksum = {{ signal = "Checksum", kind = "crc8_j1850" }}
+signals.AccelCmd = "accel_mps2"
+
+[[tx]]
+message = "VGW_StateCmd"
+command = "state"
+cycle_ms = 100
+signals.GearCmd = {{ field = "gear", map = {{ NO_COMMAND = 0, DRIVE = 1, REVERSE = 2, PARK = 3, LOW = 4, NEUTRAL = 5 }} }}
+
+[[rx]]
+message = "VEH_Odometry"
+cycle_ms = 20
+counter = "Counter"
+checksum = {{ signal = "Checksum", kind = "crc8_j1850" }}
+signals.VelocityMps = "odometry.velocity_mps"
+'''
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "car.toml"
+    path.write_text(text)
+    return path
+
+
+def test_good_mapping_loads(tmp_path: Path) -> None:
+    mapping = load_mapping(write(tmp_path, GOOD))
+    assert [c.name for c in mapping.tx] == ["VGW_ControlCmd", "VGW_StateCmd"]
+    assert mapping.dbc_path == Path(DBC)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "message"),
+    [
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmnd = "accel_mps2"',
+            "tx[0].signals.AccelCmnd",
+            "no signal 'AccelCmnd' in message 'VGW_ControlCmd' of vigateway_dbw.dbc "
+            "(did you mean 'AccelCmd'?)",
+        ),
+        (
+            'message = "VEH_Odometry"',
+            'message = "VEH_Odometri"',
+            "rx[0].message",
+            "no message 'VEH_Odometri' in vigateway_dbw.dbc (did you mean 'VEH_Odometry'?)",
+        ),
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = "acel_mps2"',
+            "tx[0].signals.AccelCmd.field",
+            "unknown field 'acel_mps2' for control messages (did you mean 'accel_mps2'?)",
+        ),
+        (
+            'signals.VelocityMps = "odometry.velocity_mps"',
+            'signals.VelocityMps = "odometry.speed"',
+            "rx[0].signals.VelocityMps.field",
+            "unknown field 'odometry.speed' for received messages",
+        ),
+        (
+            "DRIVE = 1, REVERSE",
+            "DRIVE = 1, REVERS",
+            "tx[1].signals.GearCmd.map.REVERS",
+            "not a Gear value (did you mean 'REVERSE'?)",
+        ),
+        (
+            "LOW = 4, NEUTRAL = 5",
+            "LOW = 4",
+            "tx[1].signals.GearCmd.map",
+            "no code for NEUTRAL",
+        ),
+        (
+            "NEUTRAL = 5",
+            "NEUTRAL = 9",
+            "tx[1].signals.GearCmd.map",
+            "code of NEUTRAL 9 does not fit signal 'GearCmd' of vigateway_dbw.dbc (range 0 .. 5)",
+        ),
+        (
+            'counter = "Counter"\nchecksum = { signal = "Checksum", kind = "crc8_j1850" }\n'
+            "signals.AccelCmd",
+            'counter = "Countr"\nsignals.AccelCmd',
+            "tx[0].counter",
+            "no signal 'Countr'",
+        ),
+        (
+            'kind = "crc8_j1850" }\nsignals.AccelCmd',
+            'kind = "crc16" }\nsignals.AccelCmd',
+            "tx[0].checksum.kind",
+            "Invalid enum value 'crc16' (allowed: 'none', 'xor8', 'sum8', 'sum8_inv', "
+            "'crc8_j1850')",
+        ),
+        (
+            'command = "control"',
+            'command = "steering"',
+            "tx[0].command",
+            "Invalid enum value 'steering' (allowed: 'control', 'raw', 'state', 'heartbeat')",
+        ),
+        (
+            'command = "control"\n',
+            "",
+            "tx[0].command",
+            "a sent message needs command",
+        ),
+        (
+            "cycle_ms = 20\nenable",
+            "cycle_ms = 0\nenable",
+            "tx[0].cycle_ms",
+            "Expected `float` > 0.0",
+        ),
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = { field = "accel_mps2", scael = 2 }',
+            "tx[0].signals.AccelCmd.scael",
+            "unknown key (did you mean 'scale'?)",
+        ),
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            "signals.AccelCmd = { value = 50 }",
+            "tx[0].signals.AccelCmd.value",
+            "value 50 does not fit signal 'AccelCmd' of vigateway_dbw.dbc (range -10 .. 10)",
+        ),
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = { field = "accel_mps2", value = 1 }',
+            "tx[0].signals.AccelCmd",
+            "give exactly one of field or value",
+        ),
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = { field = "accel_mps2", map = { ON = 1 } }',
+            "tx[0].signals.AccelCmd.map",
+            "'accel_mps2' is not an enum field",
+        ),
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = { field = "accel_mps2", scale = 0 }',
+            "tx[0].signals.AccelCmd.scale",
+            "must not be 0",
+        ),
+        (
+            'message = "VEH_Odometry"\ncycle_ms = 20\n',
+            'message = "VEH_Odometry"\ncycle_ms = 20\nenable = "Counter"\n',
+            "rx[0].enable",
+            "only sent messages have this key",
+        ),
+        (
+            'message = "VEH_Odometry"',
+            'message = "VGW_ControlCmd"',
+            "rx[0].message",
+            "message 'VGW_ControlCmd' is already mapped at tx[0]",
+        ),
+    ],
+)
+def test_mistakes_name_file_key_and_dbc(
+    tmp_path: Path, old: str, new: str, key: str, message: str
+) -> None:
+    assert old in GOOD
+    path = write(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(ConfigError) as info:
+        load_mapping(path)
+    err = info.value
+    assert (err.path, err.key) == (str(path), key)
+    assert message in str(err)
+
+
+def test_dbc_that_fails_to_parse(tmp_path: Path) -> None:
+    bad = tmp_path / "broken.dbc"
+    bad.write_text('VERSION ""\nBO_ 1 X: 8 Y\n SG_ A : 0|8@1+ (1,0) [0|1 "" Y\n')
+    path = write(tmp_path, GOOD.replace(DBC, bad.as_posix()))
+    with pytest.raises(ConfigError, match=r"platform.dbc: .*broken.dbc: not a valid DBC"):
+        load_mapping(path)
+
+
+def test_missing_dbc_says_how_to_give_one(tmp_path: Path) -> None:
+    path = write(tmp_path, GOOD.replace(DBC, "nowhere.dbc"))
+    with pytest.raises(ConfigError, match=r"DBC not found \(set \[platform\] dbc"):
+        load_mapping(path)
+    # --dbc wins over the mapping's path.
+    assert load_mapping(path, dbc=DBC).dbc_path == Path(DBC)
+
+
+def test_bad_frames_are_rejected_and_counted(tmp_path: Path) -> None:
+    channel = f"bad-{uuid.uuid4().hex}"
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        platform = GenericDbcPlatform.from_files(BusSender(bus), write(tmp_path, GOOD))
+        codec = platform.mapping.rx[0]
+        good = codec.encode({"odometry.velocity_mps": 3.0}, enable=False, counter=0)
+        assert (
+            platform.update(can.Message(arbitration_id=0x200, is_extended_id=False, data=good), 1)
+            is PlatformStatus.OK
+        )
+        short = can.Message(arbitration_id=0x200, is_extended_id=False, data=good[:6])
+        assert platform.update(short, 2) is PlatformStatus.INVALID
+        corrupt = codec.corrupt_checksum(
+            codec.encode({"odometry.velocity_mps": 9.0}, enable=False, counter=1)
+        )
+        assert platform.update(
+            can.Message(arbitration_id=0x200, is_extended_id=False, data=corrupt), 3
+        ) is (PlatformStatus.INVALID)
+        skipped = codec.encode({"odometry.velocity_mps": 9.0}, enable=False, counter=5)
+        assert platform.update(
+            can.Message(arbitration_id=0x200, is_extended_id=False, data=skipped), 4
+        ) is (PlatformStatus.INVALID)
+        assert platform.counters == {"wrong_length": 1, "bad_checksum": 1, "bad_counter": 1}
+        # Three rejections in a row: stale, although the last good frame is recent.
+        assert platform.stale_reports(5) == ("VEH_Odometry",)
+        odometry = platform.odometry
+        assert odometry is not None
+        assert odometry.value.velocity_mps == 3.0  # nothing of the bad frames was taken
+        error = can.Message(arbitration_id=0x200, is_extended_id=False, is_error_frame=True)
+        assert platform.update(error, 6) is PlatformStatus.UNSUPPORTED
+        assert platform.counters["error_frame"] == 1
+    finally:
+        bus.shutdown()
