@@ -24,7 +24,6 @@ from vigateway.messages import (
 )
 from vigateway.platforms.base import PlatformStatus, available_platforms
 from vigateway.safety import DbwState
-from vigateway.sim.ecu import Faults
 
 from .rig import MS, PLATFORM_FILES, Rig
 

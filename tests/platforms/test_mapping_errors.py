@@ -36,7 +36,10 @@ signals.AccelCmd = "accel_mps2"
 message = "VGW_StateCmd"
 command = "state"
 cycle_ms = 100
-signals.GearCmd = {{ field = "gear", map = {{ NO_COMMAND = 0, DRIVE = 1, REVERSE = 2, PARK = 3, LOW = 4, NEUTRAL = 5 }} }}
+
+[tx.signals.GearCmd]
+field = "gear"
+map = {{ NO_COMMAND = 0, DRIVE = 1, REVERSE = 2, PARK = 3, LOW = 4, NEUTRAL = 5 }}
 
 [[rx]]
 message = "VEH_Odometry"
