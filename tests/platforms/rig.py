@@ -35,10 +35,19 @@ PLATFORM_FILES: dict[str, tuple[Path | None, Path | None]] = {
 class Rig:
     """A platform and a simulated vehicle, wired through a virtual bus."""
 
-    def __init__(self, name: str, faults: Faults | None = None) -> None:
-        channel = f"rig-{uuid.uuid4().hex}"
-        self.gateway_bus = can.Bus(interface="virtual", channel=channel)
-        self.vehicle_bus = can.Bus(interface="virtual", channel=channel)
+    def __init__(
+        self,
+        name: str,
+        faults: Faults | None = None,
+        *,
+        interface: str = "virtual",
+        channel: str | None = None,
+    ) -> None:
+        channel = channel or f"rig-{uuid.uuid4().hex}"
+        self.gateway_bus = can.Bus(interface=interface, channel=channel)
+        self.vehicle_bus = can.Bus(interface=interface, channel=channel)
+        # A kernel bus delivers asynchronously; the virtual bus at once.
+        self.recv_timeout_s = 0.0 if interface == "virtual" else 0.005
         cls = get_platform(name)
         assert issubclass(cls, DbcPlatform)
         mapping, dbc = PLATFORM_FILES[name]
@@ -63,7 +72,7 @@ class Rig:
         for _ in range(n):
             self.platform.send_control_command(control)
             self.platform.send_state_command(state or VehicleStateCommand())
-            while (frame := self.vehicle_bus.recv(timeout=0)) is not None:
+            while (frame := self.vehicle_bus.recv(timeout=self.recv_timeout_s)) is not None:
                 if self.ecu.receive(frame, self.now_ns):
                     codec = self.ecu.codec_for(frame)
                     assert codec is not None
@@ -72,5 +81,5 @@ class Rig:
             self.ecu.step(self.now_ns)
             for frame in self.ecu.due_reports(self.now_ns):
                 self.vehicle_bus.send(frame)
-            while (frame := self.gateway_bus.recv(timeout=0)) is not None:
+            while (frame := self.gateway_bus.recv(timeout=self.recv_timeout_s)) is not None:
                 self.platform.update(frame, self.now_ns)

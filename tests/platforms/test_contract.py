@@ -7,6 +7,7 @@ A new platform is tested by registering it (and naming the DBC it is tested with
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import can
 import pytest
@@ -195,3 +196,20 @@ def test_unknown_ids_are_ignored_and_counted(rig: Rig) -> None:
     )
     assert status is PlatformStatus.UNSUPPORTED
     assert rig.platform.counters["unknown_id"] == 1
+
+
+@pytest.mark.skipif(
+    not Path("/sys/class/net/vcan0").exists(),
+    reason="vcan0 is absent (this kernel has no SocketCAN: modprobe vcan; "
+    "ip link add vcan0 type vcan; ip link set vcan0 up)",
+)
+def test_reference_over_socketcan_vcan0() -> None:
+    rig = Rig("reference", interface="socketcan", channel="vcan0")
+    try:
+        engage(rig)
+        rig.cycle(DRIVE, n=200)
+        odometry = rig.platform.odometry
+        assert odometry is not None
+        assert odometry.value.velocity_mps > 1.0
+    finally:
+        rig.close()

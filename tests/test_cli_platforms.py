@@ -1,0 +1,98 @@
+"""``vigateway check`` and ``vigateway sim``."""
+
+from __future__ import annotations
+
+import uuid
+from pathlib import Path
+
+import can
+import pytest
+
+from vigateway.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+RAPTOR_DBC = ROOT.parent / "shared" / "realdata" / "raptor" / "New_Eagle_DBW_3.4.3.dbc"
+needs_raptor_dbc = pytest.mark.skipif(
+    not RAPTOR_DBC.exists(), reason=f"{RAPTOR_DBC} is absent (the shared real-data folder)"
+)
+
+
+def test_check_reference(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", "--config", str(ROOT / "configs" / "sim.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "platform: reference (ReferencePlatform)" in out
+    assert "sends    VGW_ControlCmd 0x100: every 20 ms, control, enable EnableCmd" in out
+    assert "receives VEH_Odometry 0x200: every 20 ms" in out
+    assert "features live: gear, hazard_lights, headlights, horn, turn_indicators, wipers" in out
+
+
+@needs_raptor_dbc
+def test_check_raptor_with_dbc(capsys: pytest.CaptureFixture[str]) -> None:
+    config = str(ROOT / "configs" / "raptor.toml")
+    assert main(["check", "--config", config, "--dbc", str(RAPTOR_DBC)]) == 0
+    out = capsys.readouterr().out
+    assert "platform: raptor (RaptorPlatform)" in out
+    assert "sends    AKit_SteeringRequest 0x2F03 ext" in out
+    assert "hand_brake" not in out.split("features supported:")[1].splitlines()[0]
+
+
+def test_check_raptor_without_its_dbc_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", "--config", str(ROOT / "configs" / "raptor.toml")]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1
+    assert captured.err.startswith("error: ")
+    assert "DBC not found" in captured.err
+
+
+def test_check_rejects_an_unsupported_feature(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = tmp_path / "car.toml"
+    config.write_text(
+        f'[platform]\nname = "raptor"\ndbc = "{RAPTOR_DBC.as_posix()}"\n'
+        '[node]\nfeatures = ["gear", "hand_brake"]\n'
+    )
+    if not RAPTOR_DBC.exists():
+        pytest.skip(f"{RAPTOR_DBC} is absent")
+    assert main(["check", "--config", str(config)]) == 2
+    err = capsys.readouterr().err
+    assert "node.features: the raptor platform does not support hand_brake" in err
+
+
+def test_check_bad_feature_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = tmp_path / "car.toml"
+    config.write_text('[node]\nfeatures = ["gears"]\n')
+    assert main(["check", "--config", str(config)]) == 2
+    err = capsys.readouterr().err
+    assert "node.features[0]: Invalid enum value 'gears' (allowed: 'gear'," in err
+
+
+def test_sim_serves_reports_on_a_virtual_bus(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    channel = f"sim-{uuid.uuid4().hex}"
+    listener = can.Bus(interface="virtual", channel=channel)
+    try:
+        args = ["sim", "--config", str(ROOT / "configs" / "sim.toml"), "--channel", channel]
+        assert main([*args, "--duration", "0.3", "--silent", "VEH_WheelSpeeds"]) == 0
+        ids = set()
+        while (frame := listener.recv(timeout=0)) is not None:
+            ids.add(frame.arbitration_id)
+    finally:
+        listener.shutdown()
+    assert ids == {0x200, 0x201, 0x202}  # odometry, state report, DBW; wheel speeds silenced
+    assert "simulated reference vehicle on virtual" in capsys.readouterr().err
+
+
+def test_sim_rejects_an_unknown_report(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["sim", "--config", str(ROOT / "configs" / "sim.toml"), "--freeze", "VEH_Odo"]
+    assert main(args) == 1
+    assert "--freeze: no report 'VEH_Odo'; reports: VEH_Odometry" in capsys.readouterr().err
+
+
+def test_sim_on_missing_vcan_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    if Path("/sys/class/net/vcan0").exists():
+        pytest.skip("vcan0 exists here: the error path cannot be shown")
+    args = ["sim", "--config", str(ROOT / "configs" / "vcan0.toml"), "--duration", "0.1"]
+    assert main(args) == 1
+    assert capsys.readouterr().err.startswith("error: cannot open socketcan bus 'vcan0'")
