@@ -79,17 +79,83 @@ class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     fd: bool = False
 
 
+ControlKind = Literal["ackermann", "basic", "raw", "high_level"]
+
+
+def _range(lo: float, hi: float) -> msgspec.Meta:
+    return msgspec.Meta(ge=lo, le=hi)
+
+
 class NodeSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """``[node]``: the gateway node."""
 
+    cycle_time_ms: Annotated[float, _range(5, 1000)] = 20
+    """TX cycle: the latest safe command is sent every cycle."""
+    control_command: ControlKind = "ackermann"
+    """The one control command kind accepted (basic = VehicleControlCommand)."""
     features: list[ViFeature] = msgspec.field(default_factory=list)
     """Optional features to use; each must be supported by the platform."""
+    stamp_clock: Literal["monotonic", "realtime"] = "monotonic"
+    """The clock of the stack's stamps (CLOCK_MONOTONIC or CLOCK_REALTIME, in ns)."""
+    max_command_age_ms: Annotated[float, _range(1, 60_000)] = 500
+    """Commands stamped longer ago than this are dropped ("old data is ignored")."""
+    accel_filter_hz: Annotated[float, _range(0.01, 1000)] | None = None
+    """Low-pass corner for the commanded acceleration (none: no filter)."""
+    steer_filter_hz: Annotated[float, _range(0.01, 1000)] | None = None
+    """Low-pass corner for the commanded steering angle (none: no filter)."""
+    high_level_gain_per_s: Annotated[float, _range(0.01, 100)] = 1.0
+    """high_level: acceleration = gain * (target - measured speed), within the accel limits."""
+    on_violation_action: Literal["reject", "stop"] = "reject"
+    """In raise mode: keep the last safe command (reject) or start the safe stop."""
+    summary_interval_s: Annotated[float, _range(0.1, 3600)] = 10.0
+
+
+class WatchdogSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[watchdog]``: stale commands and stale vehicle reports."""
+
+    command_timeout_ms: Annotated[float, _range(1, 60_000)] = 200
+    """No fresh command for this long: smooth stop with hazards."""
+    stop_decel_mps2: Annotated[float, _range(0.1, 10)] = 2.0
+    stop_jerk_mps3: Annotated[float, _range(0.1, 50)] = 1.5
+    hold_accel_mps2: Annotated[float, _range(0.1, 10)] = 1.0
+    """Brake hold at standstill after the stop."""
+    resume_cycles: Annotated[int, _range(1, 10_000)] = 10
+    """After a stop, control returns after this many cycles of fresh commands ..."""
+    resume_requires_engage: bool = True
+    """... and an explicit engage (mode_change_request AUTONOMOUS) after the stop began."""
+    startup_timeout_ms: Annotated[float, _range(1, 600_000)] = 5000
+    """The first vehicle reports may take this long before they count as stale."""
+
+
+class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[link]``: the command link to the stack."""
+
+    udp_host: str = "127.0.0.1"
+    udp_port: Annotated[int, _range(0, 65535)] = 47800
+    """0 picks a free port."""
+    unix_path: str | None = None
+    """Also listen on this Unix datagram socket (mode 0660)."""
+    max_datagram_bytes: Annotated[int, _range(64, 65507)] = 4096
+    max_rate_hz: Annotated[float, _range(1, 100_000)] = 1000
+    """Per sender; datagrams beyond it are rejected."""
+    queue_size: Annotated[int, _range(1, 100_000)] = 64
+    subscription_ttl_s: Annotated[float, _range(0.1, 3600)] = 10.0
+    """A subscriber is dropped this long after its last datagram."""
+
+
+class SimSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[sim]``: run the simulated vehicle in the same process, on the same bus."""
+
+    enabled: bool = False
 
 
 class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     platform: PlatformSection = msgspec.field(default_factory=PlatformSection)
     bus: BusSection = msgspec.field(default_factory=BusSection)
     node: NodeSection = msgspec.field(default_factory=NodeSection)
+    watchdog: WatchdogSection = msgspec.field(default_factory=WatchdogSection)
+    link: LinkSection = msgspec.field(default_factory=LinkSection)
+    sim: SimSection = msgspec.field(default_factory=SimSection)
     safety: SafetySection = msgspec.field(default_factory=SafetySection)  # type: ignore[valid-type]
 
 
@@ -118,8 +184,16 @@ class Config:
     safety: SafetySettings
     platform: PlatformSettings = field(default_factory=PlatformSettings)
     bus: BusSettings = field(default_factory=BusSettings)
-    features: frozenset[ViFeature] = frozenset()
+    node: NodeSection = field(default_factory=NodeSection)
+    watchdog: WatchdogSection = field(default_factory=WatchdogSection)
+    link: LinkSection = field(default_factory=LinkSection)
+    sim: SimSection = field(default_factory=SimSection)
     path: Path | None = None
+
+    @property
+    def features(self) -> frozenset[ViFeature]:
+        """The optional features the config asks for."""
+        return frozenset(self.node.features)
 
 
 _FIELD = re.compile(r"^(?:StateMachineConfig|Limits)\.(?P<name>\w+)")
@@ -169,13 +243,34 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
         raw.platform.name, _resolve(base, raw.platform.mapping), _resolve(base, raw.platform.dbc)
     )
     bus = BusSettings(raw.bus.interface, raw.bus.channel, raw.bus.bitrate, raw.bus.fd)
+    safety = _safety(raw.safety, path)
+    _check_watchdog(raw, safety.state_machine, path)
     return Config(
-        safety=_safety(raw.safety, path),
+        safety=safety,
         platform=platform,
         bus=bus,
-        features=frozenset(raw.node.features),
+        node=raw.node,
+        watchdog=raw.watchdog,
+        link=raw.link,
+        sim=raw.sim,
         path=Path(path) if base is not None else None,
     )
+
+
+def _check_watchdog(raw: _File, machine: StateMachineConfig, path: str) -> None:
+    """Rules between sections: the safe stop must be within the safety limits."""
+    brake = -machine.accel_limits.min
+    for key in ("stop_decel_mps2", "hold_accel_mps2"):
+        value = getattr(raw.watchdog, key)
+        if value > brake:
+            msg = f"{value} is beyond the braking limit of safety.accel_limits ({brake})"
+            raise ConfigError(msg, path=path, key=f"watchdog.{key}")
+    if raw.watchdog.command_timeout_ms < raw.node.cycle_time_ms:
+        msg = (
+            f"{raw.watchdog.command_timeout_ms} ms is shorter than node.cycle_time_ms "
+            f"({raw.node.cycle_time_ms} ms)"
+        )
+        raise ConfigError(msg, path=path, key="watchdog.command_timeout_ms")
 
 
 def load_config(path: str | Path) -> Config:

@@ -27,3 +27,7 @@ class DbcError(VigatewayError):
 
 class BusError(VigatewayError):
     """The CAN bus refused an operation or went away."""
+
+
+class LinkError(VigatewayError):
+    """The command link cannot listen where it was told to."""

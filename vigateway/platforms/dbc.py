@@ -182,6 +182,12 @@ class DbcPlatform(PlatformInterface):
         return type(self).supported_features or self._features
 
     @property
+    def state_cycle_ms(self) -> float | None:
+        """The shortest cycle of the state messages (None: there are none)."""
+        cycles = [c.cycle_ms for c in self._codecs("state")]
+        return min(cycles) if cycles else None
+
+    @property
     def engaged(self) -> bool:
         """Whether command frames carry the enable bit and the commanded values."""
         return self._dbw.enabled()

@@ -1,0 +1,1 @@
+"""The gateway node: the asyncio runtime of the vehicle interface."""

@@ -1,0 +1,631 @@
+"""The gateway: four tasks under one TaskGroup, between the command link and the CAN bus.
+
+- **ingest**: the command link (:mod:`vigateway.node.ingest`) queues accepted messages;
+- **safety**: drops old and out-of-order commands, low-pass filters them if configured, makes
+  them safe with :class:`~vigateway.safety.SafetyStateMachine` and publishes every report;
+- **can**: every ``cycle_time_ms``, on absolute monotonic deadlines, sends the latest safe
+  command (zero-order hold), or the safe stop, through the platform; receives through a
+  python-can Notifier on the running loop and feeds the reports to the safety state machine;
+- **watchdog**: the :class:`~vigateway.safety.supervisor.Supervisor` (stale commands, stale
+  vehicle reports, bus failures), systemd notifications, status and the periodic summary.
+
+A crash of any task ends the group: the gateway makes a last attempt to send the platform's
+disengaged frames and the error propagates (the process exits non-zero). An orderly shutdown
+(SIGTERM/SIGINT) stops the car if it moves, then disengages.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+import can
+import msgspec
+import structlog
+
+from vigateway import wire
+from vigateway.config import Config
+from vigateway.messages import (
+    AckermannControlCommand,
+    AckermannLateralCommand,
+    Blinker,
+    ControlCommand,
+    Gear,
+    HighLevelControlCommand,
+    LongitudinalCommand,
+    Mode,
+    RawControlCommand,
+    VehicleControlCommand,
+    VehicleStateCommand,
+)
+from vigateway.node.ingest import LinkServer, Received
+from vigateway.node.sdnotify import SdNotify
+from vigateway.platforms.base import PlatformInterface, PlatformStatus, ViFeature
+from vigateway.safety import (
+    LowPassFilter,
+    SafeCommands,
+    SafetyStateMachine,
+    SafetyViolation,
+    StopConfig,
+)
+from vigateway.safety.stop import StopCommand
+from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
+
+_NS_PER_MS = 1_000_000
+_KINDS: dict[str, type] = {
+    "ackermann": AckermannControlCommand,
+    "basic": VehicleControlCommand,
+    "raw": RawControlCommand,
+    "high_level": HighLevelControlCommand,
+}
+
+
+def _state_features(state: VehicleStateCommand) -> set[ViFeature]:
+    """The optional features a state command uses."""
+    used: set[ViFeature] = set()
+    if state.gear != Gear.NO_COMMAND:
+        used.add(ViFeature.GEAR)
+    if state.blinker == Blinker.HAZARD:
+        used.add(ViFeature.HAZARD_LIGHTS)
+    elif state.blinker in (Blinker.LEFT, Blinker.RIGHT):
+        used.add(ViFeature.TURN_INDICATORS)
+    if state.headlight != 0:
+        used.add(ViFeature.HEADLIGHTS)
+    if state.wiper != 0:
+        used.add(ViFeature.WIPERS)
+    if state.horn:
+        used.add(ViFeature.HORN)
+    if state.hand_brake:
+        used.add(ViFeature.HAND_BRAKE)
+    return used
+
+
+class _Rx(can.Listener):
+    """Frames from the Notifier, in the loop thread."""
+
+    def __init__(self, gateway: Gateway) -> None:
+        self._gateway = gateway
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self._gateway.on_frame(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self._gateway.on_rx_error(exc)
+
+
+class Gateway:
+    """The vehicle interface node. Build it, then ``await run(shutdown)``."""
+
+    def __init__(  # noqa: PLR0913 (the last three are keyword-only options)
+        self,
+        config: Config,
+        bus: can.BusABC,
+        platform: PlatformInterface,
+        *,
+        notify: SdNotify | None = None,
+        recorder: can.Listener | None = None,
+        clock: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
+        self.config = config
+        self.bus = bus
+        self.platform = platform
+        self.notify = notify or SdNotify({})
+        self.recorder = recorder
+        self.clock = clock
+        self.log = structlog.get_logger("vigateway")
+        safety = config.safety
+        self.sm = SafetyStateMachine(safety.state_machine, safety.on_violation, safety.raise_on)
+        wd = config.watchdog
+        self.supervisor = Supervisor(
+            SupervisorConfig(
+                command_timeout_ms=wd.command_timeout_ms,
+                resume_cycles=wd.resume_cycles,
+                resume_requires_engage=wd.resume_requires_engage,
+                startup_timeout_ms=wd.startup_timeout_ms,
+                stop=StopConfig(wd.stop_decel_mps2, wd.stop_jerk_mps3, wd.hold_accel_mps2),
+            ),
+            clock(),
+        )
+        node = config.node
+        self.kind = node.control_command
+        self.features = config.features & platform.features()
+        self._accel_filter = LowPassFilter(node.accel_filter_hz) if node.accel_filter_hz else None
+        self._steer_filter = LowPassFilter(node.steer_filter_hz) if node.steer_filter_hz else None
+        self.queue: asyncio.Queue[Received] = asyncio.Queue(config.link.queue_size)
+        self.link = LinkServer(config.link, self.queue)
+        self.counts: Counter[str] = Counter()
+        self.control: ControlCommand | None = None
+        self.state: VehicleStateCommand = VehicleStateCommand()
+        self._last_input: ControlCommand | None = None
+        self._newest_stamp_ns = -1
+        self._clock_offset_ns = time.time_ns() - time.monotonic_ns()
+        self._bus_ok = True
+        self._rx_error: Exception | None = None
+        self._sent_motion = Motion()
+        self._seen: dict[str, int] = {}
+        self._ready = False
+        self._done = asyncio.Event()
+        self._pending_arrival_ns: int | None = None
+        self.latencies_ns: list[int] = []
+        self.tx_lateness_ns: list[int] = []
+        self.phase = Phase.WAITING
+
+    # --- the task group ------------------------------------------------------------------------
+
+    async def run(self, shutdown: asyncio.Event) -> None:
+        """Run until ``shutdown`` is set and the orderly stop is done, or a task fails."""
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._ingest(), name="ingest")
+                tg.create_task(self._safety(), name="safety")
+                tg.create_task(self._can(), name="can")
+                tg.create_task(self._watchdog(shutdown), name="watchdog")
+        except BaseException:
+            self._last_attempt()
+            raise
+        finally:
+            self.link.close()
+            self.notify.close()
+
+    def _last_attempt(self) -> None:
+        """After a crash: try once to leave the vehicle disengaged."""
+        self._done.set()
+        with contextlib.suppress(Exception):
+            self.platform.handle_mode_change_request(Mode.MANUAL)
+            send = getattr(self.platform, "send_disengaged", None)
+            if send is not None:
+                send()
+        self.log.error("gateway_failed", action="sent disengaged frames")
+
+    async def _ingest(self) -> None:
+        await self.link.start()
+        host, port = self.link.udp_address or ("", 0)
+        self.log.info("link_listening", udp=f"{host}:{port}", unix=self.config.link.unix_path)
+        await self._done.wait()
+
+    # --- safety task ---------------------------------------------------------------------------
+
+    async def _safety(self) -> None:
+        while not self._done.is_set():
+            try:
+                item = await asyncio.wait_for(self.queue.get(), timeout=0.1)
+            except TimeoutError:
+                continue
+            self.handle(item)
+
+    def reject(self, item: Received, code: str, reason: str) -> None:
+        """Answer a message that is not acted on."""
+        self.link.reject(item.addr, item.transport, item.json, code, reason)
+
+    def handle(self, item: Received) -> None:
+        """Act on one accepted message."""
+        msg = item.message
+        if isinstance(msg, wire.ModeChangeIn):
+            self._mode_change(Mode(msg.mode))
+        elif isinstance(msg, wire.StateIn):
+            self._state_command(item, msg)
+        else:
+            self._control_command(item, msg)
+
+    def _mode_change(self, mode: Mode) -> None:
+        self.platform.handle_mode_change_request(mode)
+        if mode == Mode.AUTONOMOUS:
+            self.supervisor.engage()
+        self.log.info("mode_change_request", mode=mode.name)
+        self.publish_status()
+
+    def _state_command(self, item: Received, msg: wire.StateIn) -> None:
+        state = wire.to_message(msg)
+        assert isinstance(state, VehicleStateCommand)  # noqa: S101 (to_message of a StateIn)
+        missing = _state_features(state) - self.features
+        if missing:
+            names = ", ".join(sorted(missing))
+            self.reject(item, "feature_not_enabled", f"not enabled here: {names}")
+            return
+        self._make_safe(item, self._last_input or _neutral(self.kind), state)
+
+    def _control_command(self, item: Received, msg: wire.Inbound) -> None:
+        expected = wire.CONTROL_TYPES[self.kind]
+        if not isinstance(msg, expected):
+            tag = expected.__struct_config__.tag
+            self.reject(item, "wrong_control_kind", f"this gateway takes {tag}")
+            return
+        command = wire.to_message(msg)
+        if not isinstance(
+            command,
+            VehicleControlCommand
+            | AckermannControlCommand
+            | RawControlCommand
+            | HighLevelControlCommand,
+        ):  # pragma: no cover - to_message maps every control message to its command
+            raise TypeError(command)
+        stamp = self._stamp(command.stamp_ns, item.arrived_ns)
+        max_age_ns = self.config.node.max_command_age_ms * _NS_PER_MS
+        if item.arrived_ns - stamp > max_age_ns:
+            self.counts["old_data"] += 1
+            self.reject(item, "old_data", "stamp older than max_command_age_ms")
+            return
+        if stamp < self._newest_stamp_ns:
+            self.counts["out_of_order"] += 1
+            self.reject(item, "out_of_order", "stamp older than the newest accepted")
+            return
+        self._newest_stamp_ns = stamp
+        command = replace(command, stamp_ns=stamp)
+        self._last_input = command
+        if self._make_safe(item, command, None):
+            self.supervisor.command(item.arrived_ns)
+            self._pending_arrival_ns = item.arrived_ns
+
+    def _stamp(self, stamp_ns: int, arrived_ns: int) -> int:
+        if stamp_ns == 0:
+            self.counts["unstamped"] += 1
+            return arrived_ns
+        if self.config.node.stamp_clock == "realtime":
+            return stamp_ns - self._clock_offset_ns
+        return stamp_ns
+
+    def _make_safe(
+        self, item: Received, control: ControlCommand, state: VehicleStateCommand | None
+    ) -> bool:
+        """Run the safety state machine; keep its result unless a violation rejects it."""
+        control = self._filter(self._high_level(control))
+        try:
+            safe: SafeCommands[Any] = self.sm.compute_safe_commands(control, state)
+        except SafetyViolation as err:
+            self._publish_findings()
+            self.counts["violations"] += 1
+            self.reject(item, "safety_violation", ", ".join(err.reports))
+            if self.config.node.on_violation_action == "stop":
+                self.supervisor.stop(StopReason.VIOLATION, self.clock(), self._sent_motion)
+            return False
+        self._publish_findings()
+        self.control = safe.control
+        if safe.state is not None:
+            self.state = safe.state
+        return True
+
+    def _high_level(self, command: ControlCommand) -> ControlCommand:
+        """high_level: curvature -> tire angle (wheelbase), speed -> accel (a P controller)."""
+        if not isinstance(command, HighLevelControlCommand):
+            return command
+        limits = self.sm.config
+        wheelbase = getattr(getattr(self.platform, "mapping", None), "platform", None)
+        wheelbase_m = wheelbase.wheelbase_m if wheelbase is not None else 2.7
+        speed, _ = limits.speed_limits.clamp(command.velocity_mps)
+        measured = self.sm.odometry.velocity_mps
+        accel, _ = limits.accel_limits.clamp(
+            self.config.node.high_level_gain_per_s * (speed - measured)
+        )
+        curvature, _ = limits.curvature_limits.clamp(command.curvature)
+        steer, _ = limits.front_wheel_limits.clamp(math.atan(wheelbase_m * curvature))
+        return AckermannControlCommand(
+            stamp_ns=command.stamp_ns,
+            lateral=AckermannLateralCommand(command.stamp_ns, steer, 0.0),
+            longitudinal=LongitudinalCommand(command.stamp_ns, speed, accel, 0.0),
+        )
+
+    def _filter(self, command: ControlCommand) -> ControlCommand:
+        accel_f, steer_f = self._accel_filter, self._steer_filter
+        if accel_f is None and steer_f is None:
+            return command
+        stamp = command.stamp_ns
+        match command:
+            case AckermannControlCommand():
+                lat, lon = command.lateral, command.longitudinal
+                accel = accel_f.update(lon.acceleration, stamp) if accel_f else lon.acceleration
+                steer = (
+                    steer_f.update(lat.steering_tire_angle, stamp)
+                    if steer_f
+                    else lat.steering_tire_angle
+                )
+                return replace(
+                    command,
+                    lateral=replace(lat, steering_tire_angle=steer),
+                    longitudinal=replace(lon, acceleration=accel),
+                )
+            case VehicleControlCommand():
+                accel = (
+                    accel_f.update(command.long_accel_mps2, stamp)
+                    if accel_f
+                    else command.long_accel_mps2
+                )
+                steer = (
+                    steer_f.update(command.front_wheel_angle_rad, stamp)
+                    if steer_f
+                    else command.front_wheel_angle_rad
+                )
+                return replace(command, long_accel_mps2=accel, front_wheel_angle_rad=steer)
+            case _:
+                return command
+
+    def _publish_findings(self) -> None:
+        for f in self.sm.findings():
+            self.counts[f"report_{f.report}"] += 1
+            self.link.publish(
+                {
+                    "type": "safety_report",
+                    "report": str(f.report),
+                    "field": f.field,
+                    "requested": _plain(f.requested),
+                    "applied": _plain(f.applied),
+                }
+            )
+
+    # --- CAN task ------------------------------------------------------------------------------
+
+    async def _can(self) -> None:
+        loop = asyncio.get_running_loop()
+        notifier = can.Notifier(self.bus, [_Rx(self)], loop=loop)
+        period_s = self.config.node.cycle_time_ms / 1000
+        state_every = self._state_every()
+        try:
+            deadline = loop.time()
+            cycle = 0
+            while not self._done.is_set():
+                self.tx_cycle(state=cycle % state_every == 0)
+                cycle += 1
+                deadline += period_s
+                now = loop.time()
+                if now > deadline + period_s:  # fell far behind: start from now
+                    self.counts["tx_overrun"] += 1
+                    deadline = now
+                await asyncio.sleep(max(0.0, deadline - now))
+                lateness = loop.time() - deadline
+                if len(self.tx_lateness_ns) < 100_000:
+                    self.tx_lateness_ns.append(round(lateness * 1e9))
+        finally:
+            notifier.stop()
+
+    def _state_every(self) -> int:
+        state_ms = getattr(self.platform, "state_cycle_ms", None) or self.config.node.cycle_time_ms
+        return max(1, round(state_ms / self.config.node.cycle_time_ms))
+
+    def tx_cycle(self, *, state: bool = True) -> None:
+        """One TX cycle: decide what goes out and send it through the platform."""
+        now_ns = self.clock()
+        phase = self._tick(now_ns)
+        if phase in (Phase.STOPPING, Phase.HOLDING):
+            stop = self.supervisor.stop_command(now_ns)
+            control, state_cmd = self._stop_commands(stop, now_ns)
+            state = True
+        elif phase is Phase.ACTIVE and self.control is not None:
+            control, state_cmd = self.control, self.state
+        else:
+            control, state_cmd = _neutral(self.kind), VehicleStateCommand()
+        status = self.platform.send_control_command(control)
+        if state:
+            self.platform.send_state_command(state_cmd)
+        self._bus_ok = status is not PlatformStatus.BUS_ERROR
+        self.counts[f"tx_{status}"] += 1
+        self._sent_motion = _motion(control, self.sm.odometry.velocity_mps)
+        if self._pending_arrival_ns is not None:
+            if len(self.latencies_ns) < 100_000:
+                self.latencies_ns.append(self.clock() - self._pending_arrival_ns)
+            self._pending_arrival_ns = None
+        if self.notify.watchdog_interval_s is not None and self._healthy():
+            last = self._seen.get("watchdog_ping", 0)
+            if now_ns - last >= self.notify.watchdog_interval_s * 1e9:
+                self._seen["watchdog_ping"] = now_ns
+                self.notify.watchdog()
+
+    def _stop_commands(
+        self, stop: StopCommand, now_ns: int
+    ) -> tuple[ControlCommand, VehicleStateCommand]:
+        hazard = ViFeature.HAZARD_LIGHTS in self.platform.features()
+        state = VehicleStateCommand(
+            stamp_ns=now_ns, blinker=Blinker.HAZARD if hazard else Blinker.NO_COMMAND
+        )
+        a, v, steer = stop.accel_mps2, stop.velocity_mps, stop.front_wheel_angle_rad
+        match self.kind:
+            case "basic":
+                return VehicleControlCommand(now_ns, a, v, steer, 0.0), state
+            case "raw":
+                brake_limits = self.sm.config.raw_brake_limits
+                full = -self.sm.config.accel_limits.min
+                brake = round(brake_limits.max * min(1.0, abs(a) / full))
+                steer_now = self._last_raw_steer()
+                return RawControlCommand(now_ns, 0, brake, steer_now, 0), state
+            case _:
+                return (
+                    AckermannControlCommand(
+                        now_ns,
+                        AckermannLateralCommand(now_ns, steer, 0.0),
+                        LongitudinalCommand(now_ns, v, a, stop.jerk_mps3),
+                    ),
+                    state,
+                )
+
+    def _last_raw_steer(self) -> int:
+        return self.control.front_steer if isinstance(self.control, RawControlCommand) else 0
+
+    def on_frame(self, frame: can.Message) -> None:
+        """A frame from the bus (in the loop thread)."""
+        now_ns = self.clock()
+        if self.recorder is not None:
+            self.recorder.on_message_received(frame)
+        self.counts["rx_frames"] += 1
+        self.platform.update(frame, now_ns)
+        self._take_reports()
+
+    def on_rx_error(self, exc: Exception) -> None:
+        """The bus failed while receiving."""
+        self._rx_error = exc
+        self._bus_ok = False
+        self.counts["rx_error"] += 1
+
+    def _take_reports(self) -> None:
+        p = self.platform
+        odometry, state, extras = p.odometry, p.state_report, p.extras
+        if odometry is not None and self._seen.get("odometry") != odometry.received_ns:
+            self._seen["odometry"] = odometry.received_ns
+            self.sm.update(odometry.value, None)
+            self._publish_findings()
+            self.link.publish({"type": "vehicle_odometry", **_builtins(odometry.value)})
+        if state is not None and self._seen.get("state") != state.received_ns:
+            self._seen["state"] = state.received_ns
+            self.sm.update(None, state.value)
+            self._publish_findings()
+            self.link.publish({"type": "vehicle_state_report", **_builtins(state.value)})
+        if extras is not None and self._seen.get("extras") != extras.received_ns:
+            self._seen["extras"] = extras.received_ns
+            last = self._seen.get("extras_published", 0)
+            if extras.received_ns - last >= 100 * _NS_PER_MS:  # 10 Hz is plenty
+                self._seen["extras_published"] = extras.received_ns
+                self.link.publish(
+                    {
+                        "type": "platform_report",
+                        "received_ns": extras.received_ns,
+                        **_builtins(extras.value),
+                    }
+                )
+
+    # --- watchdog task -------------------------------------------------------------------------
+
+    def _tick(self, now_ns: int) -> Phase:
+        stale = self.platform.stale_reports(now_ns)
+        phase = self.supervisor.tick(
+            now_ns,
+            self._sent_motion,
+            stale_reports=bool(stale),
+            reports_seen=self.platform.odometry is not None,
+            bus_ok=self._bus_ok and self._rx_error is None,
+        )
+        if phase is not self.phase:
+            self.log.warning(
+                "phase",
+                phase=str(phase),
+                was=str(self.phase),
+                reason=str(self.supervisor.reason) if self.supervisor.reason else None,
+                critical=sorted(self.supervisor.critical),
+                stale=list(stale),
+            )
+            self.phase = phase
+            self.publish_status()
+            self.notify.status(self.status_line())
+        return phase
+
+    def _healthy(self) -> bool:
+        return self._bus_ok and self._rx_error is None and not self.supervisor.critical
+
+    async def _watchdog(self, shutdown: asyncio.Event) -> None:
+        period_s = self.config.node.cycle_time_ms / 2000
+        summary_ns = round(self.config.node.summary_interval_s * 1e9)
+        last_summary = last_status = self.clock()
+        while not shutdown.is_set():
+            now_ns = self.clock()
+            self._tick(now_ns)
+            if not self._ready and self.platform.odometry is not None:
+                self._ready = True
+                self.notify.ready(self.status_line())
+                self.log.info("ready", platform=type(self.platform).name)
+            if now_ns - last_status >= 1_000_000_000:
+                last_status = now_ns
+                self.publish_status()
+            if now_ns - last_summary >= summary_ns:
+                self._summary(now_ns - last_summary)
+                last_summary = now_ns
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(shutdown.wait(), timeout=period_s)
+        await self._orderly_stop()
+
+    async def _orderly_stop(self) -> None:
+        """SIGTERM/SIGINT: stop the car if it moves, then disengage, then end the tasks."""
+        self.notify.stopping()
+        self.log.info("stopping", moving=abs(self.sm.odometry.velocity_mps) > 0.1)
+        if self.platform.engaged and abs(self.sm.odometry.velocity_mps) > 0.1:
+            self.supervisor.stop(StopReason.SHUTDOWN, self.clock(), self._sent_motion)
+            plan = self.supervisor.stop_plan
+            limit_s = (plan.duration_s if plan else 0.0) + 5.0
+            deadline = time.monotonic() + limit_s
+            while self.supervisor.phase is not Phase.HOLDING and time.monotonic() < deadline:
+                await asyncio.sleep(self.config.node.cycle_time_ms / 1000)
+        self.platform.handle_mode_change_request(Mode.MANUAL)
+        await asyncio.sleep(3 * self.config.node.cycle_time_ms / 1000)  # disengaged frames out
+        self.publish_status()
+        self._done.set()
+
+    # --- status --------------------------------------------------------------------------------
+
+    def status(self) -> dict[str, object]:
+        """What the gateway is doing, for the link and the logs."""
+        return {
+            "type": "status",
+            "phase": str(self.supervisor.phase),
+            "reason": str(self.supervisor.reason) if self.supervisor.reason else None,
+            "critical": sorted(str(c) for c in self.supervisor.critical),
+            "engaged": self.platform.engaged,
+            "control_command": self.kind,
+            "features": sorted(str(f) for f in self.features),
+            "stale_reports": list(self.platform.stale_reports(self.clock())),
+            "counters": {**self.counts, **self.link.counts, **self.platform.counters},
+        }
+
+    def status_line(self) -> str:
+        """A short line for systemd."""
+        s = self.supervisor
+        engaged = "engaged" if self.platform.engaged else "disengaged"
+        line = f"{s.phase}, {engaged}"
+        if s.reason:
+            line += f", {s.reason}"
+        return line
+
+    def publish_status(self) -> None:
+        """Send the status to every subscriber."""
+        self.link.publish(self.status())
+
+    def _summary(self, interval_ns: int) -> None:
+        seconds = interval_ns / 1e9
+        lat = sorted(self.latencies_ns[-10_000:])
+        p50 = lat[len(lat) // 2] / 1e3 if lat else None
+        p99 = lat[min(len(lat) - 1, int(len(lat) * 0.99))] / 1e3 if lat else None
+        counts = dict(self.counts)
+        self.log.info(
+            "summary",
+            seconds=round(seconds, 1),
+            phase=str(self.supervisor.phase),
+            engaged=self.platform.engaged,
+            accepted=self.link.counts.get("accepted", 0),
+            rejected=sum(v for k, v in self.link.counts.items() if k.startswith("rejected_")),
+            rx_frames=counts.get("rx_frames", 0),
+            tx_ok=counts.get("tx_ok", 0),
+            latency_p50_us=p50,
+            latency_p99_us=p99,
+            subscribers=self.link.subscribers,
+        )
+
+
+def _neutral(kind: str) -> ControlCommand:
+    command: ControlCommand = _KINDS[kind]()
+    return command
+
+
+def _motion(control: ControlCommand, velocity_mps: float) -> Motion:
+    match control:
+        case AckermannControlCommand():
+            return Motion(
+                velocity_mps, control.longitudinal.acceleration, control.lateral.steering_tire_angle
+            )
+        case VehicleControlCommand():
+            return Motion(velocity_mps, control.long_accel_mps2, control.front_wheel_angle_rad)
+        case _:
+            return Motion(velocity_mps, 0.0, 0.0)
+
+
+def _plain(value: object) -> object:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, int | float | str | bool) or value is None:
+        return value
+    return str(value)
+
+
+def _builtins(value: object) -> dict[str, object]:
+    out = msgspec.to_builtins(value)
+    assert isinstance(out, dict)  # noqa: S101 (a dataclass encodes to a dict)
+    return out

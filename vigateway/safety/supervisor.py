@@ -1,0 +1,184 @@
+"""The supervisor: when the gateway drives, when it stops the car, and when control comes back.
+
+Phases::
+
+    WAITING --first fresh command--> ACTIVE
+    ACTIVE --no command for command_timeout_ms--------------> STOPPING (stale_commands)
+    any    --vehicle reports stale / bus send failed--------> STOPPING (critical)
+    any    --stop() (shutdown, a violation)-----------------> STOPPING
+    STOPPING --profile reached standstill-------------------> HOLDING (brake hold, hazards)
+    STOPPING/HOLDING --resume rule--------------------------> ACTIVE
+
+Resume rule: the condition that caused the stop is gone (a critical one: reports fresh again, the
+bus sending again), the stack has sent ``resume_cycles`` commands in a row with no gap longer
+than ``command_timeout_ms``, and, when ``resume_requires_engage`` (the default), the stack has
+asked to engage (mode AUTONOMOUS) after the stop began. A shutdown stop never resumes.
+
+Vehicle reports are not stale before the first of them arrived, until ``startup_timeout_ms``
+after the start. Pure: time comes in as ``now_ns``; the stop itself is
+:func:`~vigateway.safety.stop.plan_smooth_stop`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from vigateway.safety.stop import SmoothStop, StopCommand, StopConfig, StopPhase, plan_smooth_stop
+
+_NS_PER_MS = 1_000_000
+
+
+class Phase(StrEnum):
+    """What the gateway is doing."""
+
+    WAITING = "waiting"
+    ACTIVE = "active"
+    STOPPING = "stopping"
+    HOLDING = "holding"
+
+
+class StopReason(StrEnum):
+    """Why the car is being stopped."""
+
+    STALE_COMMANDS = "stale_commands"
+    STALE_VEHICLE = "stale_vehicle_reports"
+    BUS_ERROR = "bus_error"
+    VIOLATION = "safety_violation"
+    SHUTDOWN = "shutdown"
+
+
+CRITICAL = frozenset({StopReason.STALE_VEHICLE, StopReason.BUS_ERROR})
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorConfig:
+    """The watchdog's settings."""
+
+    command_timeout_ms: float = 200
+    resume_cycles: int = 10
+    resume_requires_engage: bool = True
+    startup_timeout_ms: float = 5000
+    stop: StopConfig = field(default_factory=StopConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("command_timeout_ms", "startup_timeout_ms"):
+            if not getattr(self, name) > 0:
+                msg = f"SupervisorConfig.{name} must be > 0, got {getattr(self, name)!r}"
+                raise ValueError(msg)
+        if self.resume_cycles < 1:
+            msg = f"SupervisorConfig.resume_cycles must be >= 1, got {self.resume_cycles!r}"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class Motion:
+    """What the vehicle is doing now: measured speed, the accel and steering being sent."""
+
+    velocity_mps: float = 0.0
+    accel_mps2: float = 0.0
+    steer_rad: float = 0.0
+
+
+class Supervisor:
+    """Decides, every cycle, whether the stack's command or a safe stop goes out."""
+
+    def __init__(self, config: SupervisorConfig, start_ns: int) -> None:
+        self.config = config
+        self._start_ns = start_ns
+        self._timeout_ns = round(config.command_timeout_ms * _NS_PER_MS)
+        self.phase = Phase.WAITING
+        self.reason: StopReason | None = None
+        self.stop_plan: SmoothStop | None = None
+        self._last_command_ns: int | None = None
+        self._fresh = 0
+        self._engaged_since_stop = False
+        self._reports_seen = False
+        self._conditions: set[StopReason] = set()
+        self.transitions = 0
+
+    @property
+    def critical(self) -> frozenset[StopReason]:
+        """The critical conditions present now (stale reports, a failing bus)."""
+        return frozenset(self._conditions)
+
+    def command(self, now_ns: int) -> None:
+        """A fresh command was accepted."""
+        last = self._last_command_ns
+        self._fresh = (
+            self._fresh + 1 if last is not None and now_ns - last <= self._timeout_ns else 1
+        )
+        self._last_command_ns = now_ns
+        if self.phase is Phase.WAITING:
+            self._set(Phase.ACTIVE)
+
+    def engage(self) -> None:
+        """The stack asked to engage."""
+        if self.phase in (Phase.STOPPING, Phase.HOLDING):
+            self._engaged_since_stop = True
+
+    def stop(self, reason: StopReason, now_ns: int, motion: Motion) -> None:
+        """Start a safe stop (a stop already under way goes on, with the newer reason)."""
+        if self.phase not in (Phase.STOPPING, Phase.HOLDING):
+            self.stop_plan = plan_smooth_stop(
+                self.config.stop,
+                velocity_mps=motion.velocity_mps,
+                accel_mps2=motion.accel_mps2,
+                front_wheel_angle_rad=motion.steer_rad,
+                start_ns=now_ns,
+            )
+            self._engaged_since_stop = False
+            self._fresh = 0
+            self._set(Phase.STOPPING)
+        if self.reason is not StopReason.SHUTDOWN:
+            self.reason = reason
+
+    def tick(
+        self,
+        now_ns: int,
+        motion: Motion,
+        *,
+        stale_reports: bool,
+        reports_seen: bool,
+        bus_ok: bool,
+    ) -> Phase:
+        """Take the state of things at ``now_ns``; return the phase to act on."""
+        self._reports_seen = self._reports_seen or reports_seen
+        self._conditions.clear()
+        started_ms = (now_ns - self._start_ns) / _NS_PER_MS
+        if stale_reports and (self._reports_seen or started_ms > self.config.startup_timeout_ms):
+            self._conditions.add(StopReason.STALE_VEHICLE)
+        if not bus_ok:
+            self._conditions.add(StopReason.BUS_ERROR)
+        for condition in sorted(self._conditions):
+            self.stop(condition, now_ns, motion)
+        if self.phase is Phase.ACTIVE:
+            assert self._last_command_ns is not None  # noqa: S101 (ACTIVE follows a command)
+            if now_ns - self._last_command_ns > self._timeout_ns:
+                self.stop(StopReason.STALE_COMMANDS, now_ns, motion)
+        if self.phase is Phase.STOPPING and self.stop_command(now_ns).phase is StopPhase.HOLDING:
+            self._set(Phase.HOLDING)
+        if self.phase in (Phase.STOPPING, Phase.HOLDING) and self._may_resume(now_ns):
+            self.stop_plan = None
+            self.reason = None
+            self._set(Phase.ACTIVE)
+        return self.phase
+
+    def _may_resume(self, now_ns: int) -> bool:
+        if self.reason is StopReason.SHUTDOWN or self._conditions:
+            return False
+        last = self._last_command_ns
+        if last is None or now_ns - last > self._timeout_ns:
+            return False
+        if self._fresh < self.config.resume_cycles:
+            return False
+        return self._engaged_since_stop or not self.config.resume_requires_engage
+
+    def stop_command(self, now_ns: int) -> StopCommand:
+        """The stop profile's command at ``now_ns`` (only while stopping or holding)."""
+        assert self.stop_plan is not None  # noqa: S101 (set by stop())
+        return self.stop_plan.at(now_ns)
+
+    def _set(self, phase: Phase) -> None:
+        self.phase = phase
+        self.transitions += 1
