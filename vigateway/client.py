@@ -38,7 +38,9 @@ class _Protocol(asyncio.DatagramProtocol):
 class GatewayClient:
     """A connection to a gateway's UDP command link."""
 
-    def __init__(self, transport: asyncio.DatagramTransport, inbox: asyncio.Queue[dict[str, Any]]):
+    def __init__(
+        self, transport: asyncio.DatagramTransport, inbox: asyncio.Queue[dict[str, Any]]
+    ) -> None:
         self._transport = transport
         self.inbox = inbox
         self._renew: asyncio.Task[None] | None = None

@@ -497,7 +497,8 @@ class Gateway:
             bus_ok=self._bus_ok and self._rx_error is None,
         )
         if phase is not self.phase:
-            self.log.warning(
+            level = self.log.warning if phase in (Phase.STOPPING, Phase.HOLDING) else self.log.info
+            level(
                 "phase",
                 phase=str(phase),
                 was=str(self.phase),

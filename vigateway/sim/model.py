@@ -119,10 +119,15 @@ class VehicleModel:
             return 0.0
         if c.speed_mps is not None:
             target = -abs(c.speed_mps) if self.gear == Gear.REVERSE else abs(c.speed_mps)
+            limit = p.max_decel_mps2 if c.accel_mps2 is None else max(abs(c.accel_mps2), 0.1)
+            if target == 0:
+                # A stop (or a brake hold): brake at the commanded rate until standstill.
+                if self.velocity_mps == 0:
+                    return 0.0
+                return -math.copysign(min(limit, p.max_decel_mps2), self.velocity_mps)
             a = p.speed_gain_per_s * (target - self.velocity_mps)
             if c.accel_mps2 is not None:
                 # The commanded acceleration bounds how hard the speed is tracked.
-                limit = max(abs(c.accel_mps2), 0.1)
                 a = min(max(-limit, a), limit)
             return min(max(-p.max_decel_mps2, a), p.max_accel_mps2)
         if c.accel_mps2 is not None:

@@ -1,0 +1,228 @@
+"""End to end: the stack (a client), the gateway and the simulated vehicle on a virtual bus."""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import math
+import time
+
+import can
+import msgspec
+import pytest
+
+from vigateway.errors import BusError
+from vigateway.messages import (
+    Blinker,
+    Gear,
+    Headlight,
+    RawControlCommand,
+    VehicleStateCommand,
+    Wiper,
+)
+from vigateway.platforms.base import FrameSender
+from vigateway.safety.supervisor import Phase, StopReason
+
+from .harness import drive, running
+
+pytestmark = pytest.mark.asyncio
+
+
+async def test_engage_drive_and_reports_come_back() -> None:
+    async with running() as rig, rig.streaming():
+        rig.engage()
+        await asyncio.sleep(2.5)
+        model = rig.ecu.model
+        assert rig.gateway.platform.engaged
+        assert model.velocity_mps > 2.0
+        rig.client.drain()
+        odometry = await rig.client.wait_for("vehicle_odometry")
+        assert odometry["velocity_mps"] == pytest.approx(model.velocity_mps, abs=0.3)
+        state = await rig.client.wait_for("vehicle_state_report")
+        assert state["gear"] == Gear.DRIVE
+        status = await rig.client.wait_for("status")
+        assert status["engaged"] is True
+        assert status["phase"] == "active"
+        extras = await rig.client.wait_for("platform_report")
+        assert extras["dbw_engaged"] is True
+        assert extras["values"]["wheel_speed_fl_radps"] > 0
+
+
+async def test_nothing_drives_the_car_before_engage() -> None:
+    async with running() as rig:
+        await rig.stream(1.0)
+        assert not rig.gateway.platform.engaged
+        assert rig.ecu.model.velocity_mps == 0.0
+        assert all(f.enable is False for f in rig.ecu.last_decoded.values() if f.enable is not None)
+
+
+async def test_clamps_are_applied_and_reported() -> None:
+    async with running() as rig:
+        await rig.engage_and_drive(0.5)
+        await rig.stream(0.5, lambda: drive(speed=10.0, accel=6.0, steer=0.8))
+        report = await rig.client.wait_for(
+            "safety_report", lambda m: m["field"] == "acceleration", timeout=2
+        )
+        assert report["report"] == "clamp_past_threshold"
+        assert (report["requested"], report["applied"]) == (6.0, 3.0)
+        sent = rig.ecu.last_decoded["VGW_ControlCmd"].values
+        assert sent["accel_mps2"] == pytest.approx(3.0)
+        assert sent["steer_rad"] == pytest.approx(0.331, abs=1e-4)
+
+
+async def test_park_at_speed_is_removed_and_wipers_bring_headlights() -> None:
+    async with running() as rig:
+        rig.engage()
+        await rig.stream(2.5)
+        assert rig.ecu.model.velocity_mps > 1.0
+        rig.client.send(VehicleStateCommand(gear=Gear.PARK, wiper=Wiper.LOW))
+        await rig.stream(0.6)
+        kinds = {m.get("report") for m in rig.client.drain() if m["type"] == "safety_report"}
+        assert {"remove_gear_command", "wipers_on_headlights_on"} <= kinds
+        model = rig.ecu.model
+        assert model.gear == Gear.DRIVE
+        assert (model.wiper, model.headlight) == (Wiper.LOW, Headlight.ON)
+
+
+async def test_stale_commands_stop_the_car_with_hazards_then_resume_by_the_rule() -> None:
+    async with running() as rig:
+        rig.engage()
+        await rig.stream(3.0)
+        assert rig.ecu.model.velocity_mps > 2.5
+        silent_at = time.monotonic()
+        await rig.until(lambda: rig.gateway.supervisor.phase is Phase.STOPPING, timeout=2)
+        assert time.monotonic() - silent_at < 1.0
+        assert rig.gateway.supervisor.reason is StopReason.STALE_COMMANDS
+        await rig.until(lambda: rig.ecu.model.blinker == Blinker.HAZARD, timeout=2)
+        await rig.until(lambda: rig.gateway.supervisor.phase is Phase.HOLDING, timeout=10)
+        await rig.until(lambda: rig.ecu.model.velocity_mps == 0.0, timeout=3)
+        assert rig.ecu.model.gear == Gear.DRIVE
+        # Fresh commands alone do not take control back ...
+        await rig.stream(0.5)
+        assert rig.gateway.supervisor.phase is Phase.HOLDING
+        assert rig.ecu.model.velocity_mps == 0.0
+        # ... an explicit engage with fresh commands does.
+        rig.engage()
+        await rig.stream(1.0)
+        assert rig.gateway.supervisor.phase is Phase.ACTIVE
+        assert rig.ecu.model.velocity_mps > 0.2
+
+
+async def test_old_and_out_of_order_stamps_are_dropped() -> None:
+    async with running() as rig:
+        now = time.monotonic_ns()
+        rig.client.send(drive())
+        rig.client.send(dataclasses.replace(drive(), stamp_ns=now - 10**9))
+        error = await rig.client.wait_for("error")
+        assert error["code"] == "old_data"
+        newest = time.monotonic_ns()
+        rig.client.send(dataclasses.replace(drive(), stamp_ns=newest))
+        rig.client.send(dataclasses.replace(drive(), stamp_ns=newest - 1000))
+        error = await rig.client.wait_for("error")
+        assert error["code"] == "out_of_order"
+        assert rig.gateway.counts["old_data"] == 1
+        assert rig.gateway.counts["out_of_order"] == 1
+
+
+BAD = [
+    (b"not json at all", "malformed"),
+    (b'{"type": "teleport"}', "unknown_type"),
+    (b'{"speed": 3}', "missing_type"),
+    (b'{"type": "ackermann_control_command", "longitudinal": {"speed": 1e400}}', "invalid"),
+    (b'{"type": "ackermann_control_command", "wheels": 4}', "invalid"),
+    (msgspec.msgpack.encode({"type": "vehicle_state_command", "gear": math.nan}), "invalid"),
+    (
+        msgspec.msgpack.encode(
+            {"type": "ackermann_control_command", "longitudinal": {"acceleration": math.nan}}
+        ),
+        "invalid",
+    ),
+    (b'{"type": "mode_change_request", "mode": 7}', "invalid"),
+    (b'{"type": "vehicle_control_command"}', "wrong_control_kind"),
+    (b'{"type": "vehicle_state_command", "horn": true}', "feature_not_enabled"),
+    (b"{" + b" " * 5000 + b"}", "oversize"),
+]
+
+
+@pytest.mark.parametrize(("datagram", "code"), BAD)
+async def test_each_bad_datagram_gets_its_error_and_changes_nothing(
+    datagram: bytes, code: str
+) -> None:
+    async with running() as rig:
+        await rig.engage_and_drive(0.5)
+        before = rig.gateway.control
+        rig.client.drain()
+        rig.client.send_bytes(datagram)
+        error = await rig.client.wait_for("error")
+        assert error["code"] == code
+        assert error["reason"]
+        assert rig.gateway.control == before
+        assert rig.gateway.link.counts[f"rejected_{code}"] == 1
+
+
+async def test_a_flood_is_rate_limited_and_every_datagram_is_accounted_for() -> None:
+    async with running(link={"max_rate_hz": 50.0}) as rig:
+        for _ in range(200):
+            rig.client.send(drive())
+        await asyncio.sleep(0.3)
+        counts = rig.gateway.link.counts
+        assert counts["rejected_rate_limited"] > 100
+        rejected = sum(v for k, v in counts.items() if k.startswith("rejected_"))
+        assert counts["accepted"] + rejected + counts["subscribe"] == counts["datagrams"]
+
+
+async def test_a_failing_bus_is_critical_and_stops_the_car() -> None:
+    failing = {"on": False}
+
+    def wrap(send: FrameSender) -> FrameSender:
+        def maybe(frame: can.Message) -> None:
+            if failing["on"]:
+                raise BusError("the controller went bus-off")
+            send(frame)
+
+        return maybe
+
+    async with running(wrap_send=wrap) as rig:
+        rig.engage()
+        await rig.stream(1.5)
+        failing["on"] = True
+        await rig.until(lambda: rig.gateway.supervisor.phase is Phase.STOPPING, timeout=2)
+        assert StopReason.BUS_ERROR in rig.gateway.supervisor.critical
+        status = await rig.client.wait_for("status", lambda m: m["critical"], timeout=2)
+        assert status["critical"] == ["bus_error"]
+        assert rig.gateway.platform.counters["tx_bus_error"] > 0
+
+
+async def test_stale_vehicle_reports_are_critical() -> None:
+    async with running() as rig:
+        rig.engage()
+        await rig.stream(1.0)
+        rig.ecu.faults.silent.add("VEH_Odometry")
+        await rig.stream(0.5)
+        assert StopReason.STALE_VEHICLE in rig.gateway.supervisor.critical
+        assert rig.gateway.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)
+        rig.ecu.faults.silent.clear()
+        rig.engage()
+        await rig.stream(0.5)
+        assert rig.gateway.supervisor.phase is Phase.ACTIVE
+
+
+async def test_a_raw_gateway_takes_raw_commands_only() -> None:
+    async with running(node={"control_command": "raw"}) as rig:
+        rig.engage()
+        rig.client.send(drive())
+        error = await rig.client.wait_for("error")
+        assert error["code"] == "wrong_control_kind"
+        assert "raw_control_command" in error["reason"]
+        await rig.stream(1.0, lambda: RawControlCommand(throttle=30, brake=0, front_steer=10))
+        assert rig.ecu.model.commands.throttle_pct == 30.0
+        assert rig.ecu.model.velocity_mps > 0.0
+
+
+async def test_unknown_state_values_reach_the_safety_core_as_bad_state() -> None:
+    async with running() as rig:
+        await rig.engage_and_drive(0.5)
+        rig.client.send_dict({"type": "vehicle_state_command", "blinker": 9})
+        report = await rig.client.wait_for("safety_report", lambda m: m["report"] == "bad_state")
+        assert report["field"] == "blinker"
+        assert rig.gateway.state.blinker == Blinker.NO_COMMAND
