@@ -22,10 +22,10 @@ from vigateway.client import GatewayClient
 from vigateway.config import parse_config
 from vigateway.messages import (
     AckermannControlCommand,
-    Gear,
-    VehicleStateCommand,
     AckermannLateralCommand,
+    Gear,
     LongitudinalCommand,
+    VehicleStateCommand,
 )
 from vigateway.node.gateway import Gateway
 from vigateway.platforms.base import FrameSender

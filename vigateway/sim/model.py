@@ -118,18 +118,7 @@ class VehicleModel:
         if not self.dbw_engaged:
             return 0.0
         if c.speed_mps is not None:
-            target = -abs(c.speed_mps) if self.gear == Gear.REVERSE else abs(c.speed_mps)
-            limit = p.max_decel_mps2 if c.accel_mps2 is None else max(abs(c.accel_mps2), 0.1)
-            if target == 0:
-                # A stop (or a brake hold): brake at the commanded rate until standstill.
-                if self.velocity_mps == 0:
-                    return 0.0
-                return -math.copysign(min(limit, p.max_decel_mps2), self.velocity_mps)
-            a = p.speed_gain_per_s * (target - self.velocity_mps)
-            if c.accel_mps2 is not None:
-                # The commanded acceleration bounds how hard the speed is tracked.
-                a = min(max(-limit, a), limit)
-            return min(max(-p.max_decel_mps2, a), p.max_accel_mps2)
+            return self._speed_mode_accel(c.speed_mps, c.accel_mps2)
         if c.accel_mps2 is not None:
             return c.accel_mps2
         if c.throttle_pct is not None or c.brake_pct is not None:
@@ -139,6 +128,21 @@ class VehicleModel:
             moving = math.copysign(1.0, self.velocity_mps) if self.velocity_mps else direction
             return direction * drive - moving * brake
         return 0.0
+
+    def _speed_mode_accel(self, speed_mps: float, accel_mps2: float | None) -> float:
+        p = self.params
+        target = -abs(speed_mps) if self.gear == Gear.REVERSE else abs(speed_mps)
+        limit = p.max_decel_mps2 if accel_mps2 is None else max(abs(accel_mps2), 0.1)
+        if target == 0:
+            # A stop (or a brake hold): brake at the commanded rate until standstill.
+            if self.velocity_mps == 0:
+                return 0.0
+            return -math.copysign(min(limit, p.max_decel_mps2), self.velocity_mps)
+        a = p.speed_gain_per_s * (target - self.velocity_mps)
+        if accel_mps2 is not None:
+            # The commanded acceleration bounds how hard the speed is tracked.
+            a = min(max(-limit, a), limit)
+        return min(max(-p.max_decel_mps2, a), p.max_accel_mps2)
 
     def _desired_steer(self) -> float:
         c = self.commands
