@@ -10,14 +10,11 @@ import asyncio
 import contextlib
 import dataclasses
 import time
-import uuid
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 
-import can
 import msgspec
 
-from vigateway.bus import BusSender
 from vigateway.client import GatewayClient
 from vigateway.config import parse_config
 from vigateway.messages import (
@@ -28,9 +25,9 @@ from vigateway.messages import (
     VehicleStateCommand,
 )
 from vigateway.node.gateway import Gateway
+from vigateway.node.local import local_system
 from vigateway.platforms.base import FrameSender
-from vigateway.platforms.builtin import ReferencePlatform
-from vigateway.sim.ecu import SimEcu, serve
+from vigateway.sim.ecu import SimEcu
 
 BASE = """
 [platform]
@@ -109,33 +106,5 @@ async def running(
     for name, changes in sections.items():
         section = msgspec.structs.replace(getattr(config, name), **changes)
         config = dataclasses.replace(config, **{name: section})
-    channel = f"gw-{uuid.uuid4().hex}"
-    bus = can.Bus(interface="virtual", channel=channel)
-    vehicle_bus = can.Bus(interface="virtual", channel=channel)
-    send: FrameSender = BusSender(bus)
-    if wrap_send is not None:
-        send = wrap_send(send)
-    platform = ReferencePlatform.from_files(send)
-    gateway = Gateway(config, bus, platform)
-    ecu = SimEcu(platform.mapping)
-    shutdown, sim_stop = asyncio.Event(), asyncio.Event()
-    sim = asyncio.create_task(serve(vehicle_bus, ecu, sim_stop))
-    task = asyncio.create_task(gateway.run(shutdown))
-    try:
-        while gateway.link.udp_address is None:
-            await asyncio.sleep(0.01)
-        host, port = gateway.link.udp_address
-        client = await GatewayClient.connect(host, port)
-        await client.subscribe()
-        rig = Rig(gateway, ecu, client, shutdown)
-        await rig.until(lambda: gateway.platform.odometry is not None)
-        yield rig
-        client.close()
-    finally:
-        shutdown.set()
-        with contextlib.suppress(Exception):
-            await asyncio.wait_for(task, 30)
-        sim_stop.set()
-        await sim
-        bus.shutdown()
-        vehicle_bus.shutdown()
+    async with local_system(config, wrap_send=wrap_send) as system:
+        yield Rig(system.gateway, system.ecu, system.client, system.shutdown)

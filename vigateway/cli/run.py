@@ -7,7 +7,6 @@ import asyncio
 import contextlib
 import dataclasses
 import signal
-import time
 from collections.abc import Callable
 
 import can
@@ -19,6 +18,7 @@ from vigateway.cli._common import build_platform
 from vigateway.config import Config, load_config
 from vigateway.errors import ConfigError
 from vigateway.node.gateway import Gateway
+from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
 from vigateway.platforms.base import FrameSender
 from vigateway.platforms.dbc import DbcPlatform
@@ -50,31 +50,6 @@ def bus_settings(config: Config, args: argparse.Namespace) -> BusSettings:
         bitrate=config.bus.bitrate,
         fd=config.bus.fd,
     )
-
-
-class Recorder(can.Listener):
-    """Writes both directions of the bus to a candump -L log."""
-
-    def __init__(self, path: str, channel: str) -> None:
-        self.writer = can.CanutilsLogWriter(path, channel=channel)
-
-    def sender(self, send: FrameSender) -> FrameSender:
-        """Wrap a sender so that what it sends is recorded too."""
-
-        def record_and_send(frame: can.Message) -> None:
-            send(frame)
-            frame.timestamp = time.time()
-            self.writer.on_message_received(frame)
-
-        return record_and_send
-
-    def on_message_received(self, frame: can.Message) -> None:
-        """Record a received frame."""
-        self.writer.on_message_received(frame)
-
-    def stop(self) -> None:
-        """Flush and close."""
-        self.writer.stop()
 
 
 async def run_gateway(  # noqa: PLR0913 (keyword-only options)

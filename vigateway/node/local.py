@@ -1,0 +1,86 @@
+"""A whole system in one process: the gateway, the simulated vehicle and a link client.
+
+On python-can's virtual bus (a channel of its own) and UDP on loopback (a free port). Used by
+``vigateway demo`` and the end-to-end tests; nothing in it is a stand-in.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import uuid
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass
+
+import can
+import msgspec
+
+from vigateway.bus import BusSender
+from vigateway.cli._common import build_platform
+from vigateway.client import GatewayClient
+from vigateway.config import Config
+from vigateway.node.gateway import Gateway
+from vigateway.node.record import Recorder
+from vigateway.platforms.base import FrameSender
+from vigateway.platforms.dbc import DbcPlatform
+from vigateway.sim.ecu import SimEcu, serve
+
+
+@dataclass
+class LocalSystem:
+    """The running parts."""
+
+    gateway: Gateway
+    ecu: SimEcu
+    client: GatewayClient
+    shutdown: asyncio.Event
+
+
+@contextlib.asynccontextmanager
+async def local_system(
+    config: Config,
+    *,
+    recorder: Recorder | None = None,
+    wrap_send: Callable[[FrameSender], FrameSender] | None = None,
+) -> AsyncIterator[LocalSystem]:
+    """Start everything; on exit, stop the gateway in order, then the vehicle."""
+    channel = f"vigateway-{uuid.uuid4().hex[:12]}"
+    link = msgspec.structs.replace(config.link, udp_port=0)
+    config = dataclasses.replace(config, link=link)
+    bus = can.Bus(interface="virtual", channel=channel)
+    vehicle_bus = can.Bus(interface="virtual", channel=channel)
+    send: FrameSender = BusSender(bus)
+    if recorder is not None:
+        send = recorder.sender(send)
+    if wrap_send is not None:
+        send = wrap_send(send)
+    platform = build_platform(config, send)
+    assert isinstance(platform, DbcPlatform)  # noqa: S101 (the simulated vehicle needs a mapping)
+    gateway = Gateway(config, bus, platform, recorder=recorder)
+    ecu = SimEcu(platform.mapping)
+    shutdown, sim_stop = asyncio.Event(), asyncio.Event()
+    sim = asyncio.create_task(serve(vehicle_bus, ecu, sim_stop), name="sim")
+    task = asyncio.create_task(gateway.run(shutdown), name="gateway")
+    client: GatewayClient | None = None
+    try:
+        while gateway.link.udp_address is None:
+            if task.done():
+                task.result()  # the gateway failed to start: raise its error
+            await asyncio.sleep(0.01)
+        host, port = gateway.link.udp_address
+        client = await GatewayClient.connect(host, port)
+        await client.subscribe()
+        while gateway.platform.odometry is None:
+            await asyncio.sleep(0.01)
+        yield LocalSystem(gateway, ecu, client, shutdown)
+    finally:
+        shutdown.set()
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(task, 60)
+        if client is not None:
+            client.close()
+        sim_stop.set()
+        await sim
+        bus.shutdown()
+        vehicle_bus.shutdown()
