@@ -11,7 +11,7 @@ from vigateway.cli import main
 
 
 def test_demo_shows_every_behaviour(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo"]) == 0
+    assert main(["explain"]) == 0
     out = capsys.readouterr().out
     assert "clamp_past_threshold (acceleration: 5.0 -> 3.0)" in out
     assert "stack asks PARK at 15 m/s -> gear sent: NO_COMMAND" in out
@@ -23,14 +23,14 @@ def test_demo_shows_every_behaviour(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_demo_speed_changes_the_stop(capsys: pytest.CaptureFixture[str]) -> None:
-    main(["demo", "--speed", "5"])
+    main(["explain", "--speed", "5"])
     assert "smooth stop from 5 m/s in 3.8 s" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("speed", ["nan", "-3", "fast", "99"])
 def test_demo_rejects_bad_speed(capsys: pytest.CaptureFixture[str], speed: str) -> None:
     with pytest.raises(SystemExit) as info:
-        main(["demo", "--speed", speed])
+        main(["explain", "--speed", speed])
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "expected a speed from 1 to 35 m/s" in err
@@ -47,11 +47,11 @@ def test_module_entry_point_and_version() -> None:
 def test_closed_pipe_is_not_an_error() -> None:
     # A fixed command line through the shell, so that `head` closes the pipe early.
     proc = subprocess.run(  # noqa: S602
-        f"{sys.executable} -m vigateway demo | head -1",
+        f"{sys.executable} -m vigateway explain | head -1",
         shell=True,
         capture_output=True,
         text=True,
         check=True,
     )
-    assert proc.stdout.startswith("vigateway demo")
+    assert proc.stdout.startswith("vigateway explain")
     assert proc.stderr == ""

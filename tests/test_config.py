@@ -124,7 +124,7 @@ def test_cli_reports_config_errors_in_one_line(
 ) -> None:
     bad = tmp_path / "car.toml"
     bad.write_text("[safety]\ngear_shift_velocity_threshold_mps = 0\n")
-    assert main(["demo", "--config", str(bad)]) == 1
+    assert main(["explain", "--config", str(bad)]) == 1
     err = capsys.readouterr().err
     assert err == (
         f"error: {bad}: safety.gear_shift_velocity_threshold_mps: Expected `float` > 0.0\n"
@@ -135,7 +135,7 @@ def test_cli_debug_shows_the_traceback(tmp_path: Path) -> None:
     bad = tmp_path / "car.toml"
     bad.write_text("[safety]\nx = 1\n")
     with pytest.raises(ConfigError):
-        main(["--debug", "demo", "--config", str(bad)])
+        main(["--debug", "explain", "--config", str(bad)])
 
 
 def test_demo_in_raise_mode_reports_rejections(
@@ -143,7 +143,7 @@ def test_demo_in_raise_mode_reports_rejections(
 ) -> None:
     cfg = tmp_path / "raise.toml"
     cfg.write_text('[safety]\non_violation = "raise"\n')
-    assert main(["demo", "--config", str(cfg)]) == 0
+    assert main(["explain", "--config", str(cfg)]) == 0
     out = capsys.readouterr().out
     assert "raise mode: command rejected (clamp_past_threshold)" in out
     assert "raise mode: command rejected (high_frequency_acceleration_command)" in out

@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from vigateway import __version__
-from vigateway.cli import check, demo, run, sim
+from vigateway.cli import check, demo, explain, run, sim
 from vigateway.errors import VigatewayError
 
-_SUBCOMMANDS = (run, demo, check, sim)
+_SUBCOMMANDS = (run, demo, explain, check, sim)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,229 +1,265 @@
-"""``vigateway demo``: a scripted drive through the safety core, printed as a timeline.
+"""``vigateway demo``: the gateway, the simulated vehicle and a scripted stack, in one process.
 
-The stack's commands and the vehicle's reports are scripted; everything printed is what the
-safety core made of them: clamps, a refused gear change at speed, headlights with wipers,
-high-frequency content, a state change that never happens, the DBW enable handshake, and the
-smooth stop with hazards when the stack goes quiet.
+On the in-process virtual bus and UDP loopback, in real time (about 25 s): engage, accelerate
+with an out-of-range request (6 m/s^2), steer past the limit, ask for Park at speed, turn the
+wipers on, then fall silent: the watchdog stops the car smoothly with hazards. Each stage is
+narrated from what the gateway reported over the link and what the vehicle did; a summary ends
+it. ``--record`` writes the bus as a candump -L log; ``--plot`` draws requested, sent and measured
+speed, acceleration and steering with the safety events (needs the ``plot`` extra: matplotlib).
 """
 
 from __future__ import annotations
 
 import argparse
-import math
-from enum import IntEnum
-from typing import TextIO, cast
+import asyncio
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
 
-from vigateway.config import SafetySettings, load_config
+from vigateway import log
+from vigateway.config import Config, load_config, parse_config
+from vigateway.errors import ConfigError
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
+    Blinker,
     Gear,
-    Headlight,
     LongitudinalCommand,
-    ReportedMode,
-    VehicleOdometry,
     VehicleStateCommand,
-    VehicleStateReport,
     Wiper,
 )
-from vigateway.safety import (
-    DbwStateMachine,
-    SafeCommands,
-    SafetyStateMachine,
-    SafetyViolation,
-    StateMachineConfig,
-    StopConfig,
-    plan_smooth_stop,
-)
+from vigateway.node.local import LocalSystem, local_system
+from vigateway.node.record import Recorder
+from vigateway.safety.supervisor import Phase
 
-_MS = 1_000_000
-_T0 = 1_000 * _MS
+DEMO_CONFIG = """
+[platform]
+name = "reference"
+[node]
+features = ["gear", "headlights", "wipers", "hazard_lights", "turn_indicators"]
+"""
 
 
 def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``demo``."""
     parser = subparsers.add_parser(
-        "demo", help="drive a scripted scenario through the safety core and print what it did"
+        "demo", help="the gateway, the simulated vehicle and a scripted stack, narrated"
     )
-    parser.add_argument(
-        "--speed", type=_speed, default=15.0, help="cruise speed in m/s, 1-35 (default: 15)"
-    )
-    parser.add_argument(
-        "--config",
-        metavar="FILE",
-        help="take the [safety] section from FILE (default: built-in defaults)",
-    )
+    parser.add_argument("--config", metavar="FILE", help="a reference-platform config to use")
+    parser.add_argument("--record", metavar="PATH", help="write the bus as a candump -L log")
+    parser.add_argument("--plot", metavar="PATH", help="write a PNG of the run (matplotlib)")
+    parser.add_argument("--quiet-log", action="store_true", help="hide the gateway's log lines")
     parser.set_defaults(func=_run)
 
 
-def _speed(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 1.0 <= value <= 35.0:
-        msg = f"expected a speed from 1 to 35 m/s, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return value
+@dataclass
+class _Sample:
+    t: float
+    requested: tuple[float, float, float]
+    sent: tuple[float, float, float]
+    measured: tuple[float, float, float]
 
 
-def _run(args: argparse.Namespace) -> int:
-    import sys  # noqa: PLC0415 (only the command needs stdout)
+@dataclass
+class _Run:
+    system: LocalSystem
+    out: TextIO
+    t0: float = field(default_factory=time.monotonic)
+    requested: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    samples: list[_Sample] = field(default_factory=list)
+    events: list[tuple[float, str]] = field(default_factory=list)
+    reports: Counter[str] = field(default_factory=Counter)
+    sending: bool = True
 
-    settings = (
-        load_config(args.config).safety if args.config else SafetySettings(StateMachineConfig())
+    def now(self) -> float:
+        return time.monotonic() - self.t0
+
+    def say(self, text: str) -> None:
+        self.out.write(f"[{self.now():5.1f} s] {text}\n")
+        self.out.flush()
+
+    def command(self) -> AckermannControlCommand:
+        speed, accel, steer = self.requested
+        return AckermannControlCommand(
+            stamp_ns=time.monotonic_ns(),
+            lateral=AckermannLateralCommand(steering_tire_angle=steer),
+            longitudinal=LongitudinalCommand(speed=speed, acceleration=accel),
+        )
+
+    async def stack(self) -> None:
+        """The scripted stack: a command every 20 ms while it is not silent."""
+        while True:
+            if self.sending:
+                self.system.client.send(self.command())
+            await asyncio.sleep(0.02)
+
+    async def observe(self) -> None:
+        """Samples for the plot, and the safety reports as they come."""
+        while True:
+            for message in self.system.client.drain():
+                if message.get("type") == "safety_report":
+                    kind = str(message["report"])
+                    self.reports[kind] += 1
+                    if self.reports[kind] == 1:  # the first of each kind is marked
+                        self.events.append((self.now(), f"{kind} ({message['field']})"))
+            model = self.system.ecu.model
+            decoded = self.system.ecu.last_decoded.get("VGW_ControlCmd")
+            values = decoded.values if decoded is not None and decoded.enable else {}
+            self.samples.append(
+                _Sample(
+                    self.now(),
+                    self.requested,
+                    (
+                        values.get("speed_mps", 0.0),
+                        values.get("accel_mps2", 0.0),
+                        values.get("steer_rad", 0.0),
+                    ),
+                    (model.velocity_mps, model.accel_mps2, model.steer_rad),
+                )
+            )
+            await asyncio.sleep(0.05)
+
+    async def wait(self, seconds: float) -> None:
+        await asyncio.sleep(seconds)
+
+    async def until(self, condition: Any, timeout: float) -> bool:  # noqa: ANN401 (a callable)
+        end = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > end:
+                return False
+            await asyncio.sleep(0.01)
+        return True
+
+
+async def _script(run: _Run) -> dict[str, float]:
+    system = run.system
+    gw, model, client = system.gateway, system.ecu.model, system.client
+    host, port = gw.link.udp_address or ("?", 0)
+    run.say(f"gateway up: reference platform, link udp {host}:{port}, simulated vehicle on a bus")
+    client.engage()
+    client.send(VehicleStateCommand(gear=Gear.DRIVE))
+    engaged = await run.until(lambda: gw.platform.engaged and model.dbw_engaged, 2)
+    run.say(f"engage: DBW {'engaged' if engaged else 'NOT engaged'}, gear DRIVE requested")
+    await run.until(lambda: model.gear == Gear.DRIVE, 2)
+    run.requested = (10.0, 6.0, 0.0)
+    run.say("stack asks 6 m/s2 up to 10 m/s: the gateway clamps it to 3 m/s2")
+    await run.until(lambda: model.velocity_mps > 9.5, 10)
+    clamps = run.reports["clamp_past_threshold"]
+    run.say(f"    speed {model.velocity_mps:.1f} m/s, clamp reports so far: {clamps}")
+    run.requested = (10.0, 0.5, 0.6)
+    run.say("stack steers 0.6 rad: the gateway sends 0.331 rad, the limit")
+    await run.wait(1.5)
+    run.say(f"    tire angle {model.steer_rad:.3f} rad")
+    run.requested = (10.0, 0.5, 0.0)
+    await run.wait(1.0)
+    client.send(VehicleStateCommand(gear=Gear.PARK))
+    await run.wait(0.5)
+    gear = Gear(model.gear).name
+    run.say(f"stack asks Park at {model.velocity_mps:.1f} m/s: removed, the gear stays {gear}")
+    client.send(VehicleStateCommand(wiper=Wiper.LOW))
+    await run.until(lambda: model.wiper == Wiper.LOW, 2)
+    run.say(
+        f"stack turns the wipers on: headlights {'ON' if model.headlight == 2 else 'off'} with them"
     )
-    run_demo(args.speed, sys.stdout, settings)
+    await run.wait(1.0)
+    run.sending = False
+    silent_at = time.monotonic()
+    speed_at_silence = model.velocity_mps
+    run.say(f"stack falls silent at {speed_at_silence:.1f} m/s")
+    await run.until(lambda: gw.supervisor.phase is Phase.STOPPING, 2)
+    detect_ms = (time.monotonic() - silent_at) * 1000
+    run.say(f"    watchdog: no command for {detect_ms:.0f} ms -> smooth stop, hazards on")
+    min_accel = 0.0
+    start = time.monotonic()
+    while model.velocity_mps > 0 and time.monotonic() - start < 20:
+        min_accel = min(min_accel, model.accel_mps2)
+        await asyncio.sleep(0.02)
+    standstill_s = time.monotonic() - silent_at
+    await run.until(lambda: gw.supervisor.phase is Phase.HOLDING, 5)
+    run.say(
+        f"    standstill {standstill_s:.1f} s after the last command, blinker "
+        f"{Blinker(model.blinker).name}, brake held ({gw.supervisor.phase})"
+    )
+    return {
+        "detect_ms": detect_ms,
+        "standstill_s": standstill_s,
+        "max_decel_mps2": -min_accel,
+        "speed_at_silence": speed_at_silence,
+    }
+
+
+async def run_demo(config: Config, out: TextIO, record: str | None, plot: str | None) -> int:
+    """Run the scripted demo; return the exit status."""
+    recorder = Recorder(record, "vcan0") if record else None
+    try:
+        async with local_system(config, recorder=recorder) as system:
+            run = _Run(system, out)
+            tasks = [asyncio.create_task(run.stack()), asyncio.create_task(run.observe())]
+            try:
+                figures = await _script(run)
+            finally:
+                for task in tasks:
+                    task.cancel()
+            gateway = system.gateway
+            counts = gateway.link.counts
+    finally:
+        if recorder is not None:
+            recorder.stop()
+    out.write("\nsummary\n")
+    for kind, n in sorted(run.reports.items()):
+        out.write(f"  {kind}: {n}\n")
+    out.write(
+        f"  commands accepted: {counts['accepted']}, rejected: "
+        f"{sum(v for k, v in counts.items() if k.startswith('rejected_'))}\n"
+    )
+    out.write(
+        f"  stale command detected after {figures['detect_ms']:.0f} ms; standstill from "
+        f"{figures['speed_at_silence']:.1f} m/s in {figures['standstill_s']:.1f} s, "
+        f"peak deceleration {figures['max_decel_mps2']:.2f} m/s2\n"
+    )
+    if recorder is not None:
+        out.write(f"  recorded {recorder.frames} frames to {record}\n")
+    if plot:
+        _plot(run, Path(plot))
+        out.write(f"  plot written to {plot}\n")
     return 0
 
 
-def _ackermann(
-    stamp_ns: int, *, speed: float, accel: float = 0.0, steer: float = 0.0
-) -> AckermannControlCommand:
-    return AckermannControlCommand(
-        stamp_ns=stamp_ns,
-        lateral=AckermannLateralCommand(stamp_ns=stamp_ns, steering_tire_angle=steer),
-        longitudinal=LongitudinalCommand(stamp_ns=stamp_ns, speed=speed, acceleration=accel),
-    )
+def _plot(run: _Run, path: Path) -> None:
+    try:
+        import matplotlib  # noqa: PLC0415 (an optional extra)
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt  # noqa: PLC0415
+    except ImportError as err:
+        msg = "--plot needs matplotlib: pip install 'vigateway[plot]'"
+        raise ConfigError(msg) from err
+    t = [s.t for s in run.samples]
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(10, 8))
+    labels = [("speed [m/s]", 0), ("acceleration [m/s2]", 1), ("tire angle [rad]", 2)]
+    for ax, (label, i) in zip(axes, labels, strict=True):
+        ax.plot(t, [s.requested[i] for s in run.samples], "--", label="requested")
+        ax.plot(t, [s.sent[i] for s in run.samples], label="sent")
+        ax.plot(t, [s.measured[i] for s in run.samples], label="measured")
+        ax.set_ylabel(label)
+        for when, _ in run.events:
+            ax.axvline(when, color="grey", alpha=0.3)
+    for when, text in run.events:
+        axes[0].annotate(text, (when, 0), rotation=90, fontsize=7, va="bottom")
+    axes[0].legend(loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
-def _show(value: object) -> str:
-    if isinstance(value, IntEnum):
-        return value.name
-    if isinstance(value, float):
-        return f"{round(value, 3)}"
-    return str(value)
-
-
-class _Demo:
-    """The scripted drive: each scene advances the clock and prints what the core did."""
-
-    def __init__(self, speed_mps: float, out: TextIO, settings: SafetySettings) -> None:
-        self.speed = speed_mps
-        self.out = out
-        self.sm = SafetyStateMachine(
-            settings.state_machine, settings.on_violation, settings.raise_on
-        )
-        self.t = _T0
-
-    def safe(
-        self, control: AckermannControlCommand, state: VehicleStateCommand | None = None
-    ) -> SafeCommands[AckermannControlCommand]:
-        try:
-            return self.sm.compute_safe_commands(control, state)
-        except SafetyViolation as err:
-            self.say(f"    raise mode: command rejected ({', '.join(err.reports)})")
-            # compute_safe_commands always attaches the safe commands of the same kind.
-            return cast("SafeCommands[AckermannControlCommand]", err.commands)
-
-    def update(self, odometry: VehicleOdometry, report: VehicleStateReport) -> None:
-        try:
-            self.sm.update(odometry, report)
-        except SafetyViolation as err:
-            self.say(f"    raise mode: report raised {', '.join(err.reports)}")
-
-    def say(self, text: str) -> None:
-        self.out.write(f"t={(self.t - _T0) / 1e9:6.2f}s  {text}\n")
-
-    def findings(self) -> str:
-        return "; ".join(
-            f"{f.report} ({f.field}: {_show(f.requested)} -> {_show(f.applied)})"
-            for f in self.sm.findings()
-        )
-
-    def report(self) -> None:
-        self.update(
-            VehicleOdometry(stamp_ns=self.t, velocity_mps=self.speed),
-            VehicleStateReport(stamp_ns=self.t, gear=Gear.DRIVE, mode=ReportedMode.AUTONOMOUS),
-        )
-
-    def command(self, state: VehicleStateCommand) -> VehicleStateCommand:
-        result = self.safe(_ackermann(self.t, speed=self.speed), state)
-        return result.state if result.state is not None else VehicleStateCommand()
-
-    def engage(self) -> None:
-        dbw = DbwStateMachine(disabled_debounce=3)
-        dbw.user_request(enable=True)
-        dbw.control_cmd_sent()
-        dbw.state_cmd_sent()
-        dbw.control_cmd_sent()
-        dbw.dbw_feedback(enabled=True)
-        self.say(f"DBW enable handshake -> {dbw.state.name} (enable bit set: {dbw.enabled()})")
-
-    def clamp(self) -> None:
-        self.report()
-        self.safe(_ackermann(self.t, speed=self.speed, accel=5.0, steer=0.8))
-        self.say(f"stack asks accel 5.0 m/s2, steer 0.8 rad -> {self.findings()}")
-
-    def park_at_speed(self) -> None:
-        self.t += 100 * _MS
-        sent = self.command(VehicleStateCommand(stamp_ns=self.t, gear=Gear.PARK))
-        self.say(f"stack asks PARK at {self.speed:g} m/s -> gear sent: {_show(sent.gear)}")
-        self.say(f"    {self.findings()}")
-
-    def wipers(self) -> int:
-        self.t += 100 * _MS
-        sent = self.command(
-            VehicleStateCommand(stamp_ns=self.t, wiper=Wiper.LOW, headlight=Headlight.OFF)
-        )
-        self.say(f"stack asks wipers LOW, lamps OFF -> headlight sent: {_show(sent.headlight)}")
-        return self.t
-
-    def oscillation(self) -> None:
-        self.t += 100 * _MS
-        for i in range(40):
-            self.t += 10 * _MS
-            accel = 2.0 if i % 2 == 0 else -2.0
-            self.safe(_ackermann(self.t, speed=self.speed, accel=accel))
-            if any("high_frequency" in f.report for f in self.sm.findings()):
-                self.say(
-                    f"stack alternates accel +/-2 m/s2 at 100 Hz -> flagged after {i + 1} samples"
-                )
-                return
-
-    def never_happens(self, asked_ns: int) -> None:
-        # The wipers never come on: the vehicle keeps reporting them off.
-        for _ in range(40):
-            self.t += 100 * _MS
-            self.report()
-            if self.sm.findings():
-                waited = (self.t - asked_ns) / 1e9
-                self.say(f"vehicle still reports wipers OFF after {waited:.1f} s")
-                self.say(f"    {self.findings()}")
-                return
-
-    def smooth_stop(self) -> None:
-        self.t += 100 * _MS
-        stop = plan_smooth_stop(
-            StopConfig(),
-            velocity_mps=self.speed,
-            accel_mps2=0.0,
-            front_wheel_angle_rad=0.02,
-            start_ns=self.t,
-        )
-        self.say(f"stack silent -> smooth stop from {self.speed:g} m/s in {stop.duration_s:.1f} s")
-        timeout = self.sm.timeout_commands(stamp_ns=self.t)
-        self.say(
-            f"    (the original's timeout command: a={timeout.control.long_accel_mps2:.2f} m/s2)"
-        )
-        start = self.t
-        for k in range(math.ceil(stop.duration_s) + 2):
-            self.t = start + k * 1000 * _MS
-            c = stop.at(self.t)
-            self.say(
-                f"    {c.phase:<12} v={c.velocity_mps:6.2f} m/s  a={c.accel_mps2:5.2f} m/s2  "
-                f"steer={c.front_wheel_angle_rad:.2f} rad  blinker={c.blinker.name}"
-            )
-
-
-def run_demo(speed_mps: float, out: TextIO, settings: SafetySettings) -> None:
-    """Print the scenario's timeline to ``out``."""
-    out.write("vigateway demo: the safety core on a scripted drive\n\n")
-    demo = _Demo(speed_mps, out, settings)
-    demo.engage()
-    demo.clamp()
-    demo.park_at_speed()
-    asked = demo.wipers()
-    demo.oscillation()
-    demo.never_happens(asked)
-    demo.smooth_stop()
+def _run(args: argparse.Namespace) -> int:
+    config = load_config(args.config) if args.config else parse_config(DEMO_CONFIG)
+    if config.platform.name != "reference":
+        msg = "the demo drives the simulated reference vehicle"
+        raise ConfigError(msg, path=args.config, key="platform.name")
+    log.configure(level=40 if args.quiet_log else 20)
+    return asyncio.run(run_demo(config, sys.stdout, args.record, args.plot))

@@ -14,6 +14,7 @@ class Recorder(can.Listener):
 
     def __init__(self, path: str, channel: str) -> None:
         self.writer = can.CanutilsLogWriter(path, channel=channel)
+        self.channel = channel
         self.frames = 0
 
     def sender(self, send: FrameSender) -> FrameSender:
@@ -22,12 +23,14 @@ class Recorder(can.Listener):
         def record_and_send(frame: can.Message) -> None:
             send(frame)
             frame.timestamp = time.time()
+            frame.is_rx = False  # written with the "T" direction flag
             self.on_message_received(frame)
 
         return record_and_send
 
     def on_message_received(self, msg: can.Message) -> None:
-        """Record one frame."""
+        """Record one frame, under the recorder's channel name."""
+        msg.channel = self.channel
         self.writer.on_message_received(msg)
         self.frames += 1
 

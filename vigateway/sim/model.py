@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from vigateway.messages import Blinker, Gear, Headlight, Wiper
 
 _STANDSTILL_MPS = 0.05
+_MIN_TRACKING_DECEL_MPS2 = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,8 +141,11 @@ class VehicleModel:
             return -math.copysign(min(limit, p.max_decel_mps2), self.velocity_mps)
         a = p.speed_gain_per_s * (target - self.velocity_mps)
         if accel_mps2 is not None:
-            # The commanded acceleration bounds how hard the speed is tracked.
-            a = min(max(-limit, a), limit)
+            # The commanded acceleration bounds how hard the speed is tracked; towards a lower
+            # speed the vehicle brakes at least gently, however little deceleration is asked.
+            slowing = abs(target) < abs(self.velocity_mps)
+            bound = max(limit, _MIN_TRACKING_DECEL_MPS2) if slowing else limit
+            a = min(max(-bound, a), bound)
         return min(max(-p.max_decel_mps2, a), p.max_accel_mps2)
 
     def _desired_steer(self) -> float:

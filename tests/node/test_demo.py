@@ -1,0 +1,38 @@
+"""The demo, the README's main job, runs the whole story (in real time, about 20 s)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import can
+import pytest
+
+from vigateway.cli import main
+
+
+def test_demo_tells_the_whole_story(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    record = tmp_path / "demo.log"
+    plot = tmp_path / "demo.png"
+    args = ["demo", "--quiet-log", "--record", str(record)]
+    has_matplotlib = importlib.util.find_spec("matplotlib") is not None
+    if has_matplotlib:
+        args += ["--plot", str(plot)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "engage: DBW engaged" in out
+    assert "the gateway clamps it to 3 m/s2" in out
+    assert "tire angle 0.331 rad" in out
+    assert "removed, the gear stays DRIVE" in out
+    assert "headlights ON with them" in out
+    assert "watchdog: no command for" in out
+    assert "blinker HAZARD, brake held (holding)" in out
+    assert "remove_gear_command: 1" in out
+    assert "wipers_on_headlights_on: 1" in out
+    # The log is a candump -L file that python-can reads back, both directions in it.
+    frames = list(can.LogReader(str(record)))
+    assert {f.arbitration_id for f in frames} >= {0x100, 0x102, 0x200, 0x201, 0x202}
+    assert any(not f.is_rx for f in frames)
+    assert any(f.is_rx for f in frames)
+    if has_matplotlib:
+        assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
