@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from vigateway.cli._common import build_platform, no_bus
 from vigateway.config import load_config
 from vigateway.errors import VigatewayError
 from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.platforms.mapping import MessageCodec
 
 

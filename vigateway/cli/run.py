@@ -14,7 +14,6 @@ import msgspec
 
 from vigateway import log
 from vigateway.bus import BusSender, BusSettings, open_bus
-from vigateway.cli._common import build_platform
 from vigateway.config import Config, load_config
 from vigateway.errors import ConfigError
 from vigateway.node.gateway import Gateway
@@ -22,6 +21,7 @@ from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
 from vigateway.platforms.base import FrameSender
 from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.factory import build_platform
 from vigateway.sim.ecu import SimEcu, serve
 
 

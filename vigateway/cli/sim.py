@@ -14,10 +14,10 @@ import signal
 import sys
 
 from vigateway.bus import BusSettings, open_bus
-from vigateway.cli._common import build_platform, no_bus
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
 from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.sim.ecu import Faults, SimEcu, serve
 
 _FAULTS = {

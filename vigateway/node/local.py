@@ -17,13 +17,13 @@ import can
 import msgspec
 
 from vigateway.bus import BusSender
-from vigateway.cli._common import build_platform
 from vigateway.client import GatewayClient
 from vigateway.config import Config
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.platforms.base import FrameSender
 from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.factory import build_platform
 from vigateway.sim.ecu import SimEcu, serve
 
 

@@ -1,4 +1,4 @@
-"""What several subcommands share: load a config and build its platform."""
+"""Build the platform a configuration names (for the gateway, the CLI and the simulator)."""
 
 from __future__ import annotations
 
