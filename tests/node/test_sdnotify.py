@@ -54,6 +54,7 @@ def test_a_full_or_missing_socket_never_blocks_or_raises(tmp_path: Path) -> None
     notify = SdNotify({"NOTIFY_SOCKET": str(tmp_path / "gone.sock")})
     notify.watchdog()
     assert notify.failed == 1
+    notify.close()
     path = tmp_path / "full.sock"
     with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as sock:
         sock.bind(str(path))
