@@ -86,7 +86,7 @@ def test_sim_serves_reports_on_a_virtual_bus(
 
 def test_sim_rejects_an_unknown_report(capsys: pytest.CaptureFixture[str]) -> None:
     args = ["sim", "--config", str(ROOT / "configs" / "sim.toml"), "--freeze", "VEH_Odo"]
-    assert main(args) == 1
+    assert main(args) == 2
     assert "--freeze: no report 'VEH_Odo'; reports: VEH_Odometry" in capsys.readouterr().err
 
 
@@ -94,5 +94,5 @@ def test_sim_on_missing_vcan_is_one_line(capsys: pytest.CaptureFixture[str]) -> 
     if Path("/sys/class/net/vcan0").exists():
         pytest.skip("vcan0 exists here: the error path cannot be shown")
     args = ["sim", "--config", str(ROOT / "configs" / "vcan0.toml"), "--duration", "0.1"]
-    assert main(args) == 1
+    assert main(args) == 2
     assert capsys.readouterr().err.startswith("error: cannot open socketcan bus 'vcan0'")

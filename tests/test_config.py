@@ -124,7 +124,7 @@ def test_cli_reports_config_errors_in_one_line(
 ) -> None:
     bad = tmp_path / "car.toml"
     bad.write_text("[safety]\ngear_shift_velocity_threshold_mps = 0\n")
-    assert main(["explain", "--config", str(bad)]) == 1
+    assert main(["explain", "--config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err == (
         f"error: {bad}: safety.gear_shift_velocity_threshold_mps: Expected `float` > 0.0\n"

@@ -23,7 +23,9 @@ def test_unit_verifies(tmp_path: Path) -> None:
     text = (SYSTEMD / "vigateway.service").read_text()
     unit = tmp_path / "vigateway.service"
     unit.write_text(text.replace("/usr/local/bin/vigateway", str(vigateway)))
-    result = subprocess.run([analyze, "verify", str(unit)], capture_output=True, text=True)
+    result = subprocess.run(
+        [analyze, "verify", str(unit)], capture_output=True, text=True, check=False
+    )
     assert result.returncode == 0, result.stderr
     assert "vigateway.service" not in result.stderr  # no warning about the unit itself
 

@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from vigateway import __version__
-from vigateway.cli import check, demo, explain, run, sim
+from vigateway.cli import check, demo, explain, monitor, run, send, sim
 from vigateway.errors import VigatewayError
 
-_SUBCOMMANDS = (run, demo, explain, check, sim)
+_SUBCOMMANDS = (run, demo, send, monitor, check, sim, explain)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,7 +41,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"error: {err}", file=sys.stderr)
-        return 1
+        return 2
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:

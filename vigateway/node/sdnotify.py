@@ -42,7 +42,7 @@ class SdNotify:
             if self._socket is None:
                 self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
                 # Never block the TX cycle on a slow reader: a full queue drops the message.
-                self._socket.setblocking(False)
+                self._socket.setblocking(False)  # noqa: FBT003 (the socket API)
             self._socket.sendto("\n".join(lines).encode(), self._address)
             self.sent += 1
         except OSError:
