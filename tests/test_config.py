@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import fields
 from pathlib import Path
@@ -9,21 +10,56 @@ from pathlib import Path
 import pytest
 
 from vigateway.cli import main
-from vigateway.config import load_config, parse_config
+from vigateway.config import (
+    BusSection,
+    LinkSection,
+    NodeSection,
+    PlatformSection,
+    SimSection,
+    WatchdogSection,
+    load_config,
+    parse_config,
+)
 from vigateway.errors import ConfigError
 from vigateway.safety import PROBLEMATIC_REPORTS, Limits, StateMachineConfig, StateMachineReport
 
 EXAMPLE = Path(__file__).parent.parent / "configs" / "example.toml"
 
 
+def _documented(section: str) -> set[str]:
+    """Keys of a section, set or shown commented out (``# key = value``)."""
+    text = EXAMPLE.read_text().split(f"[{section}]", 1)[1].split("\n[", 1)[0]
+    return set(re.findall(r"^#? ?([a-z0-9_]+) = ", text, re.MULTILINE))
+
+
+@pytest.mark.parametrize(
+    ("section", "struct"),
+    [
+        ("platform", PlatformSection),
+        ("bus", BusSection),
+        ("node", NodeSection),
+        ("watchdog", WatchdogSection),
+        ("link", LinkSection),
+        ("sim", SimSection),
+    ],
+)
+def test_example_documents_every_key(section: str, struct: type) -> None:
+    assert _documented(section) == set(struct.__struct_fields__)
+
+
 def test_example_lists_every_key_with_its_default() -> None:
     doc = tomllib.loads(EXAMPLE.read_text())
     names = {f.name for f in fields(StateMachineConfig)}
     assert set(doc["safety"]) == names | {"on_violation", "raise_on"}
-    settings = load_config(EXAMPLE).safety
+    config = load_config(EXAMPLE)
+    settings = config.safety
     assert settings.state_machine == StateMachineConfig()
     assert settings.on_violation == "warn"
     assert settings.raise_on == PROBLEMATIC_REPORTS
+    assert config.node == NodeSection()
+    assert config.watchdog == WatchdogSection()
+    assert config.link == LinkSection()
+    assert config.sim == SimSection()
 
 
 def test_empty_file_is_all_defaults() -> None:
@@ -150,3 +186,24 @@ def test_demo_in_raise_mode_reports_rejections(
     assert "raise mode: report raised state_transition_timeout" in out
     # The safe command is still what was sent.
     assert "headlight sent: ON" in out
+
+
+@pytest.mark.parametrize(
+    ("doc", "key", "message"),
+    [
+        (
+            "[watchdog]\nstop_decel_mps2 = 5\n",
+            "watchdog.stop_decel_mps2",
+            "beyond the braking limit",
+        ),
+        ("[watchdog]\ncommand_timeout_ms = 10\n", "watchdog.command_timeout_ms", "shorter than"),
+        ("[node]\ncycle_time_ms = 1\n", "node.cycle_time_ms", ">= 5"),
+        ("[node]\ncontrol_command = 'torque'\n", "node.control_command", "'high_level'"),
+        ("[link]\nudp_port = 70000\n", "link.udp_port", "<= 65535"),
+    ],
+)
+def test_node_sections_are_checked(doc: str, key: str, message: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_config(doc, "car.toml")
+    assert info.value.key == key
+    assert message in str(info.value)
