@@ -151,6 +151,7 @@ class Gateway:
         self._seen: dict[str, int] = {}
         self._ready = False
         self._done = asyncio.Event()
+        self._tx_wakeup = asyncio.Event()
         self._pending_arrival_ns: int | None = None
         self.latencies_ns: list[int] = []
         self.tx_lateness_ns: list[int] = []
@@ -261,6 +262,8 @@ class Gateway:
         if self._make_safe(item, command, None):
             self.supervisor.command(item.arrived_ns)
             self._pending_arrival_ns = item.arrived_ns
+            if self.config.node.tx_on_command:
+                self._tx_wakeup.set()
 
     def _stamp(self, stamp_ns: int, arrived_ns: int) -> int:
         if stamp_ns == 0:
@@ -368,6 +371,7 @@ class Gateway:
             deadline = loop.time()
             cycle = 0
             while not self._done.is_set():
+                sent_at = loop.time()
                 self.tx_cycle(state=cycle % state_every == 0)
                 cycle += 1
                 deadline += period_s
@@ -375,12 +379,37 @@ class Gateway:
                 if now > deadline + period_s:  # fell far behind: start from now
                     self.counts["tx_overrun"] += 1
                     deadline = now
-                await asyncio.sleep(max(0.0, deadline - now))
+                if await self._wait_for_cycle(deadline, sent_at + period_s / 2):
+                    # A fresh command: send it now and keep the cycle from here.
+                    self.counts["tx_prompt"] += 1
+                    deadline = loop.time()
+                    continue
                 lateness = loop.time() - deadline
                 if len(self.tx_lateness_ns) < 100_000:
                     self.tx_lateness_ns.append(round(lateness * 1e9))
         finally:
             notifier.stop()
+
+    async def _wait_for_cycle(self, deadline: float, earliest_prompt: float) -> bool:
+        """Sleep until ``deadline``; return True early when a fresh command should go out now.
+
+        A fresh command goes out at once (``tx_on_command``), but never sooner than half a
+        cycle after the previous frame, so the frame rate stays below twice the cycle rate.
+        """
+        loop = asyncio.get_running_loop()
+        wake = self._tx_wakeup
+        while True:
+            now = loop.time()
+            if now >= deadline:
+                return False
+            if wake.is_set() and now >= earliest_prompt:
+                wake.clear()
+                return True
+            if wake.is_set():  # too soon after the last frame: wait for the earliest moment
+                await asyncio.sleep(min(deadline, earliest_prompt) - now)
+                continue
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(wake.wait(), timeout=deadline - now)
 
     def _state_every(self) -> int:
         state_ms = getattr(self.platform, "state_cycle_ms", None) or self.config.node.cycle_time_ms
