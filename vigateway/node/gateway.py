@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import math
 import time
 from collections import Counter
@@ -58,6 +59,7 @@ from vigateway.safety.stop import StopCommand
 from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
 
 _NS_PER_MS = 1_000_000
+_FINE_S = 0.001  # epoll wakes in whole milliseconds
 _KINDS: dict[str, type] = {
     "ackermann": AckermannControlCommand,
     "basic": VehicleControlCommand,
@@ -137,7 +139,7 @@ class Gateway:
         self.features = config.features & platform.features()
         self._accel_filter = LowPassFilter(node.accel_filter_hz) if node.accel_filter_hz else None
         self._steer_filter = LowPassFilter(node.steer_filter_hz) if node.steer_filter_hz else None
-        self.queue: asyncio.Queue[Received] = asyncio.Queue(config.link.queue_size)
+        self.queue: asyncio.Queue[Received | None] = asyncio.Queue(config.link.queue_size)
         self.link = LinkServer(config.link, self.queue)
         self.counts: Counter[str] = Counter()
         self.control: ControlCommand | None = None
@@ -151,7 +153,9 @@ class Gateway:
         self._seen: dict[str, int] = {}
         self._ready = False
         self._done = asyncio.Event()
-        self._tx_wakeup = asyncio.Event()
+        self._tx_prompt = False
+        self._tx_waiter: asyncio.Future[None] | None = None
+        self._expiry: asyncio.TimerHandle | None = None
         self._pending_arrival_ns: int | None = None
         self.latencies_ns: list[int] = []
         self.tx_lateness_ns: list[int] = []
@@ -161,6 +165,9 @@ class Gateway:
 
     async def run(self, shutdown: asyncio.Event) -> None:
         """Run until ``shutdown`` is set and the orderly stop is done, or a task fails."""
+        # Everything built so far lives as long as the gateway: keep it out of the collector's
+        # way, so that a full collection does not stall a cycle.
+        gc.freeze()
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._ingest(), name="ingest")
@@ -193,12 +200,23 @@ class Gateway:
     # --- safety task ---------------------------------------------------------------------------
 
     async def _safety(self) -> None:
-        while not self._done.is_set():
-            try:
-                item = await asyncio.wait_for(self.queue.get(), timeout=0.1)
-            except TimeoutError:
-                continue
+        while True:
+            item = await self.queue.get()
+            if item is None:
+                return
             self.handle(item)
+
+    def _finish(self) -> None:
+        """End the tasks: the loops see ``_done``, the safety task its end-of-queue marker."""
+        self._done.set()
+        _resolve_if(self._tx_waiter)
+        while True:
+            try:
+                self.queue.put_nowait(None)
+            except asyncio.QueueFull:
+                self.queue.get_nowait()  # drop the oldest: nothing is acted on any more
+            else:
+                return
 
     def reject(self, item: Received, code: str, reason: str) -> None:
         """Answer a message that is not acted on."""
@@ -262,8 +280,18 @@ class Gateway:
         if self._make_safe(item, command, None):
             self.supervisor.command(item.arrived_ns)
             self._pending_arrival_ns = item.arrived_ns
+            self._arm_expiry(item.arrived_ns)
             if self.config.node.tx_on_command:
-                self._tx_wakeup.set()
+                self._prompt_tx()
+
+    def _arm_expiry(self, arrived_ns: int) -> None:
+        """Check the command timeout the moment this command goes stale (besides every tick)."""
+        if self._expiry is not None:
+            self._expiry.cancel()
+        loop = asyncio.get_running_loop()
+        timeout_ns = self.config.watchdog.command_timeout_ms * _NS_PER_MS
+        delay_s = (arrived_ns + timeout_ns - self.clock()) / 1e9 + 0.0005
+        self._expiry = loop.call_later(max(0.0, delay_s), lambda: self._tick(self.clock()))
 
     def _stamp(self, stamp_ns: int, arrived_ns: int) -> int:
         if stamp_ns == 0:
@@ -395,21 +423,35 @@ class Gateway:
 
         A fresh command goes out at once (``tx_on_command``), but never sooner than half a
         cycle after the previous frame, so the frame rate stays below twice the cycle rate.
+        The loop's timers wake in whole milliseconds (epoll), so the last ``_FINE_S`` before a
+        deadline are slept precisely with ``time.sleep``, holding the loop that long at most.
         """
         loop = asyncio.get_running_loop()
-        wake = self._tx_wakeup
         while True:
             now = loop.time()
-            if now >= deadline:
-                return False
-            if wake.is_set() and now >= earliest_prompt:
-                wake.clear()
+            if self._tx_prompt and now >= earliest_prompt:
+                self._tx_prompt = False
                 return True
-            if wake.is_set():  # too soon after the last frame: wait for the earliest moment
-                await asyncio.sleep(min(deadline, earliest_prompt) - now)
-                continue
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(wake.wait(), timeout=deadline - now)
+            if now >= deadline - _FINE_S:
+                time.sleep(max(0.0, deadline - loop.time()))
+                return False
+            wake_at = deadline - _FINE_S
+            if self._tx_prompt:
+                wake_at = min(wake_at, earliest_prompt)
+            waiter = loop.create_future()
+            self._tx_waiter = waiter
+            timer = loop.call_at(wake_at, _resolve, waiter)
+            try:
+                await waiter
+            finally:
+                timer.cancel()
+                self._tx_waiter = None
+
+    def _prompt_tx(self) -> None:
+        """A fresh command is ready: wake the TX cycle."""
+        self._tx_prompt = True
+        if self._tx_waiter is not None:
+            _resolve(self._tx_waiter)
 
     def _state_every(self) -> int:
         state_ms = getattr(self.platform, "state_cycle_ms", None) or self.config.node.cycle_time_ms
@@ -536,6 +578,8 @@ class Gateway:
                 stale=list(stale),
             )
             self.phase = phase
+            if phase is Phase.STOPPING:
+                self._prompt_tx()  # the first stop frame goes out now, not at the next cycle
             self.publish_status()
             self.notify.status(self.status_line())
         return phase
@@ -578,7 +622,7 @@ class Gateway:
         self.platform.handle_mode_change_request(Mode.MANUAL)
         await asyncio.sleep(3 * self.config.node.cycle_time_ms / 1000)  # disengaged frames out
         self.publish_status()
-        self._done.set()
+        self._finish()
 
     # --- status --------------------------------------------------------------------------------
 
@@ -628,6 +672,16 @@ class Gateway:
             latency_p99_us=p99,
             subscribers=self.link.subscribers,
         )
+
+
+def _resolve_if(future: asyncio.Future[None] | None) -> None:
+    if future is not None:
+        _resolve(future)
+
+
+def _resolve(future: asyncio.Future[None]) -> None:
+    if not future.done():
+        future.set_result(None)
 
 
 def _neutral(kind: str) -> ControlCommand:

@@ -51,7 +51,7 @@ class LinkServer:
     """The link's endpoints, rate limits, subscribers and counters."""
 
     settings: LinkSection
-    queue: asyncio.Queue[Received]
+    queue: asyncio.Queue[Received | None]
     counts: Counter[str] = field(default_factory=Counter)
     _senders: dict[Address, _Sender] = field(default_factory=dict)
     _transports: list[asyncio.DatagramTransport] = field(default_factory=list)

@@ -35,6 +35,8 @@ class LocalSystem:
     ecu: SimEcu
     client: GatewayClient
     shutdown: asyncio.Event
+    channel: str
+    """The virtual bus channel (another bus opened on it sees every frame)."""
 
 
 @contextlib.asynccontextmanager
@@ -73,7 +75,7 @@ async def local_system(
         await client.subscribe()
         while gateway.platform.odometry is None:
             await asyncio.sleep(0.01)
-        yield LocalSystem(gateway, ecu, client, shutdown)
+        yield LocalSystem(gateway, ecu, client, shutdown, channel)
     finally:
         shutdown.set()
         with contextlib.suppress(Exception):
