@@ -1,0 +1,170 @@
+"""The supervisor: phases, the safe stop, critical conditions and the resume rule."""
+
+from __future__ import annotations
+
+import pytest
+
+from vigateway.safety import StopConfig
+from vigateway.safety.supervisor import (
+    Motion,
+    Phase,
+    StopReason,
+    Supervisor,
+    SupervisorConfig,
+)
+
+MS = 1_000_000
+T0 = 1_000 * MS
+MOVING = Motion(velocity_mps=10.0, accel_mps2=0.5, steer_rad=0.05)
+STILL = Motion()
+
+
+def tick(sup: Supervisor, t_ms: float, motion: Motion = MOVING, **kw: bool) -> Phase:
+    args = {"stale_reports": False, "reports_seen": True, "bus_ok": True} | kw
+    return sup.tick(T0 + round(t_ms * MS), motion, **args)
+
+
+def fresh(sup: Supervisor, start_ms: float, n: int, every_ms: float = 20) -> float:
+    t = start_ms
+    for _ in range(n):
+        sup.command(T0 + round(t * MS))
+        t += every_ms
+    return t - every_ms
+
+
+@pytest.fixture
+def sup() -> Supervisor:
+    return Supervisor(SupervisorConfig(command_timeout_ms=200, resume_cycles=3), T0)
+
+
+def test_waiting_until_the_first_command(sup: Supervisor) -> None:
+    assert tick(sup, 10_000) is Phase.WAITING  # no command, no timeout: nothing to stop
+    sup.command(T0 + 10_000 * MS)
+    assert sup.phase is Phase.ACTIVE
+
+
+def test_stale_commands_stop_then_hold(sup: Supervisor) -> None:
+    sup.command(T0)
+    assert tick(sup, 200) is Phase.ACTIVE  # exactly the timeout: still fresh
+    assert tick(sup, 201) is Phase.STOPPING
+    assert sup.reason is StopReason.STALE_COMMANDS
+    plan = sup.stop_plan
+    assert plan is not None
+    first = sup.stop_command(T0 + 201 * MS)
+    assert (first.velocity_mps, first.accel_mps2, first.front_wheel_angle_rad) == (10.0, 0.5, 0.05)
+    end_ms = 201 + plan.duration_s * 1000 + 1
+    assert tick(sup, end_ms) is Phase.HOLDING
+
+
+def test_resume_needs_fresh_commands_and_an_engage(sup: Supervisor) -> None:
+    sup.command(T0)
+    tick(sup, 300)
+    last = fresh(sup, 400, 5)
+    assert tick(sup, last, STILL) is Phase.STOPPING  # fresh, but no engage
+    sup.engage()
+    assert tick(sup, last) is Phase.ACTIVE
+    assert sup.stop_plan is None
+    assert sup.reason is None
+
+
+def test_resume_counts_commands_in_a_row(sup: Supervisor) -> None:
+    sup.command(T0)
+    tick(sup, 300)
+    sup.engage()
+    fresh(sup, 400, 2)
+    last = fresh(sup, 1000, 2)  # a gap longer than the timeout starts the count again
+    assert tick(sup, last) is Phase.STOPPING
+    last = fresh(sup, last + 20, 1)
+    assert tick(sup, last) is Phase.ACTIVE
+
+
+def test_commands_must_still_be_fresh_to_resume(sup: Supervisor) -> None:
+    sup.command(T0)
+    tick(sup, 300)
+    sup.engage()
+    last = fresh(sup, 400, 5)
+    assert tick(sup, last + 500) is not Phase.ACTIVE
+
+
+def test_engage_before_the_stop_does_not_count(sup: Supervisor) -> None:
+    sup.command(T0)
+    sup.engage()  # while active: not a request to resume anything
+    tick(sup, 300)
+    last = fresh(sup, 400, 5)
+    assert tick(sup, last) is Phase.STOPPING
+
+
+def test_resume_without_engage_when_configured() -> None:
+    sup = Supervisor(SupervisorConfig(resume_cycles=2, resume_requires_engage=False), T0)
+    sup.command(T0)
+    tick(sup, 300)
+    last = fresh(sup, 400, 2)
+    assert tick(sup, last) is Phase.ACTIVE
+
+
+def test_stale_reports_are_critical_after_the_first_or_after_startup(sup: Supervisor) -> None:
+    sup.command(T0)
+    assert tick(sup, 100, stale_reports=True, reports_seen=False) is Phase.ACTIVE  # starting up
+    fresh(sup, 100, 40, every_ms=100)  # keep commands fresh
+    assert tick(sup, 4000, stale_reports=True, reports_seen=False) is Phase.ACTIVE
+    assert tick(sup, 5100, stale_reports=True, reports_seen=False) is Phase.STOPPING
+    assert sup.critical == {StopReason.STALE_VEHICLE}
+    assert sup.reason is StopReason.STALE_VEHICLE
+
+
+def test_critical_blocks_resume_until_it_clears(sup: Supervisor) -> None:
+    sup.command(T0)
+    assert tick(sup, 10, bus_ok=False) is Phase.STOPPING
+    assert sup.reason is StopReason.BUS_ERROR
+    sup.engage()
+    last = fresh(sup, 20, 5)
+    assert tick(sup, last, bus_ok=False) is not Phase.ACTIVE
+    assert tick(sup, last) is Phase.ACTIVE
+    assert sup.critical == frozenset()
+
+
+def test_reports_seen_once_stay_seen(sup: Supervisor) -> None:
+    sup.command(T0)
+    tick(sup, 10, reports_seen=True)
+    assert tick(sup, 20, stale_reports=True, reports_seen=False) is Phase.STOPPING
+
+
+def test_a_shutdown_stop_never_resumes(sup: Supervisor) -> None:
+    sup.command(T0)
+    sup.stop(StopReason.SHUTDOWN, T0 + 10 * MS, MOVING)
+    sup.stop(StopReason.STALE_COMMANDS, T0 + 20 * MS, MOVING)  # the reason stays shutdown
+    assert sup.reason is StopReason.SHUTDOWN
+    sup.engage()
+    last = fresh(sup, 30, 10)
+    assert tick(sup, last) is not Phase.ACTIVE
+
+
+def test_a_second_stop_keeps_the_first_plan(sup: Supervisor) -> None:
+    sup.command(T0)
+    sup.stop(StopReason.VIOLATION, T0, MOVING)
+    plan = sup.stop_plan
+    sup.stop(StopReason.BUS_ERROR, T0 + 50 * MS, STILL)
+    assert sup.stop_plan is plan
+    assert sup.reason is StopReason.BUS_ERROR
+    assert sup.transitions == 2  # waiting -> active -> stopping
+
+
+def test_the_stop_follows_its_config() -> None:
+    cfg = SupervisorConfig(stop=StopConfig(decel_mps2=1.0, jerk_mps3=1.0, hold_accel_mps2=0.5))
+    sup = Supervisor(cfg, T0)
+    sup.command(T0)
+    sup.stop(StopReason.VIOLATION, T0, Motion(velocity_mps=5.0))
+    assert sup.stop_command(T0 + 60_000 * MS).accel_mps2 == -0.5
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"command_timeout_ms": 0}, "command_timeout_ms"),
+        ({"startup_timeout_ms": -1}, "startup_timeout_ms"),
+        ({"resume_cycles": 0}, "resume_cycles"),
+    ],
+)
+def test_config_rejects(kwargs: dict[str, float], name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        SupervisorConfig(**kwargs)  # type: ignore[arg-type]
