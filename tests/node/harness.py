@@ -104,7 +104,11 @@ async def running(
     """The rig, with ``node={...}``, ``link={...}`` or ``watchdog={...}`` changed."""
     config = parse_config(BASE)
     for name, changes in sections.items():
-        section = msgspec.structs.replace(getattr(config, name), **changes)
+        current = getattr(config, name)
+        if dataclasses.is_dataclass(current):
+            section = dataclasses.replace(current, **changes)  # type: ignore[type-var]
+        else:
+            section = msgspec.structs.replace(current, **changes)
         config = dataclasses.replace(config, **{name: section})
     async with local_system(config, wrap_send=wrap_send) as system:
         yield Rig(system.gateway, system.ecu, system.client, system.shutdown)

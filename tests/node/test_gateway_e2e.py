@@ -5,14 +5,19 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import math
+import socket
+import stat
 import time
+from pathlib import Path
 
 import can
 import msgspec
 import pytest
 
+from vigateway import wire
 from vigateway.errors import BusError
 from vigateway.messages import (
+    AckermannControlCommand,
     Blinker,
     Gear,
     Headlight,
@@ -226,3 +231,50 @@ async def test_unknown_state_values_reach_the_safety_core_as_bad_state() -> None
         report = await rig.client.wait_for("safety_report", lambda m: m["report"] == "bad_state")
         assert report["field"] == "blinker"
         assert rig.gateway.state.blinker == Blinker.NO_COMMAND
+
+
+async def test_the_unix_socket_link(tmp_path: Path) -> None:
+    path = tmp_path / "link.sock"
+    async with running(link={"unix_path": str(path)}) as rig:
+        assert path.exists()
+        assert stat.S_IMODE(path.stat().st_mode) == 0o660
+        client_path = tmp_path / "client.sock"
+        with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as sock:
+            sock.bind(str(client_path))
+            sock.setblocking(False)
+            loop = asyncio.get_running_loop()
+            rig.engage()
+            await rig.stream(0.3)
+            sock.sendto(b'{"type": "teleport"}', str(path))
+            reply = msgspec.json.decode(await asyncio.wait_for(loop.sock_recv(sock, 4096), 2))
+            assert reply["code"] == "unknown_type"
+            command = wire.encode_command(drive())
+            before = rig.gateway.link.counts["accepted"]
+            sock.sendto(command, str(path))
+            await rig.until(lambda: rig.gateway.link.counts["accepted"] > before, timeout=2)
+    assert not path.exists()  # removed when the gateway stops
+
+
+async def test_raise_mode_rejects_and_keeps_the_last_safe_command() -> None:
+    async with running(safety={"on_violation": "raise"}) as rig:
+        rig.engage()
+        await rig.stream(0.5)  # accel 1.5: nothing to report
+        rig.client.drain()
+        rig.client.send(drive(accel=6.0))
+        error = await rig.client.wait_for("error", lambda m: m["code"] == "safety_violation")
+        assert "clamp_past_threshold" in error["reason"]
+        assert rig.gateway.counts["violations"] == 1
+        control = rig.gateway.control
+        assert isinstance(control, AckermannControlCommand)
+        assert control.longitudinal.acceleration == 1.5  # the last safe command is kept
+
+
+async def test_raise_mode_can_stop_the_car_instead() -> None:
+    async with (
+        running(safety={"on_violation": "raise"}, node={"on_violation_action": "stop"}) as rig,
+        rig.streaming(),
+    ):
+        rig.engage()
+        await asyncio.sleep(0.5)
+        rig.client.send(drive(accel=6.0))
+        await rig.until(lambda: rig.gateway.supervisor.reason is StopReason.VIOLATION, timeout=2)

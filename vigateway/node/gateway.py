@@ -666,6 +666,7 @@ class Gateway:
             engaged=self.platform.engaged,
             accepted=self.link.counts.get("accepted", 0),
             rejected=sum(v for k, v in self.link.counts.items() if k.startswith("rejected_")),
+            dropped_old=counts.get("old_data", 0) + counts.get("out_of_order", 0),
             rx_frames=counts.get("rx_frames", 0),
             tx_ok=counts.get("tx_ok", 0),
             latency_p50_us=p50,
