@@ -15,9 +15,10 @@ import asyncio
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
 from vigateway import log
 from vigateway.config import Config, load_config, parse_config
@@ -125,7 +126,7 @@ class _Run:
     async def wait(self, seconds: float) -> None:
         await asyncio.sleep(seconds)
 
-    async def until(self, condition: Any, timeout: float) -> bool:  # noqa: ANN401 (a callable)
+    async def until(self, condition: Callable[[], bool], timeout: float) -> bool:
         end = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > end:

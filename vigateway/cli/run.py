@@ -7,7 +7,6 @@ import asyncio
 import contextlib
 import dataclasses
 import signal
-from collections.abc import Callable
 
 import can
 import msgspec
@@ -52,14 +51,13 @@ def bus_settings(config: Config, args: argparse.Namespace) -> BusSettings:
     )
 
 
-async def run_gateway(  # noqa: PLR0913 (keyword-only options)
+async def run_gateway(
     config: Config,
     settings: BusSettings,
     *,
     dbc: str | None = None,
     record: str | None = None,
     shutdown: asyncio.Event | None = None,
-    on_start: Callable[[Gateway], None] | None = None,
 ) -> Gateway:
     """Run the gateway until ``shutdown``.
 
@@ -88,8 +86,6 @@ async def run_gateway(  # noqa: PLR0913 (keyword-only options)
                     raise ConfigError(msg, path=str(config.path), key="sim.enabled")
                 sim_bus = open_bus(settings)
                 tg.create_task(serve(sim_bus, SimEcu(platform.mapping), sim_stop), name="sim")
-            if on_start is not None:
-                on_start(gateway)
             await gateway.run(stop)
             sim_stop.set()
         return gateway

@@ -13,6 +13,8 @@ import contextlib
 import signal
 import sys
 
+import can
+
 from vigateway.bus import BusSettings, open_bus
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
@@ -85,7 +87,7 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-async def _serve(bus: object, ecu: SimEcu, duration: float | None) -> None:
+async def _serve(bus: can.BusABC, ecu: SimEcu, duration: float | None) -> None:
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -93,4 +95,4 @@ async def _serve(bus: object, ecu: SimEcu, duration: float | None) -> None:
             loop.add_signal_handler(sig, stop.set)
     if duration is not None:
         loop.call_later(duration, stop.set)
-    await serve(bus, ecu, stop)  # type: ignore[arg-type]
+    await serve(bus, ecu, stop)
