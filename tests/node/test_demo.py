@@ -14,7 +14,7 @@ from vigateway.cli import main
 def test_demo_tells_the_whole_story(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     record = tmp_path / "demo.log"
     plot = tmp_path / "demo.png"
-    args = ["demo", "--quiet-log", "--record", str(record)]
+    args = ["demo", "--record", str(record)]
     has_matplotlib = importlib.util.find_spec("matplotlib") is not None
     if has_matplotlib:
         args += ["--plot", str(plot)]

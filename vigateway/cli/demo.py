@@ -52,7 +52,7 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     parser.add_argument("--config", metavar="FILE", help="a reference-platform config to use")
     parser.add_argument("--record", metavar="PATH", help="write the bus as a candump -L log")
     parser.add_argument("--plot", metavar="PATH", help="write a PNG of the run (matplotlib)")
-    parser.add_argument("--quiet-log", action="store_true", help="hide the gateway's log lines")
+    parser.add_argument("--log", action="store_true", help="show the gateway's log lines too")
     parser.set_defaults(func=_run)
 
 
@@ -262,5 +262,5 @@ def _run(args: argparse.Namespace) -> int:
     if config.platform.name != "reference":
         msg = "the demo drives the simulated reference vehicle"
         raise ConfigError(msg, path=args.config, key="platform.name")
-    log.configure(level=40 if args.quiet_log else 20)
+    log.configure(level=20 if args.log else 40)
     return asyncio.run(run_demo(config, sys.stdout, args.record, args.plot))
