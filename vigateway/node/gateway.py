@@ -588,6 +588,8 @@ class Gateway:
         return self._bus_ok and self._rx_error is None and not self.supervisor.critical
 
     async def _watchdog(self, shutdown: asyncio.Event) -> None:
+        # A second line besides the TX cycle's own tick and the timer at each command's expiry,
+        # at half a cycle (the frequent wake also keeps the TX cycle's timing tight, measured).
         period_s = self.config.node.cycle_time_ms / 2000
         summary_ns = round(self.config.node.summary_interval_s * 1e9)
         last_summary = last_status = self.clock()
@@ -604,8 +606,7 @@ class Gateway:
             if now_ns - last_summary >= summary_ns:
                 self._summary(now_ns - last_summary)
                 last_summary = now_ns
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(shutdown.wait(), timeout=period_s)
+            await asyncio.sleep(period_s)
         await self._orderly_stop()
 
     async def _orderly_stop(self) -> None:
