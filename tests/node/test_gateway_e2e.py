@@ -278,3 +278,14 @@ async def test_raise_mode_can_stop_the_car_instead() -> None:
         await asyncio.sleep(0.5)
         rig.client.send(drive(accel=6.0))
         await rig.until(lambda: rig.gateway.supervisor.reason is StopReason.VIOLATION, timeout=2)
+
+
+async def test_an_unstamped_state_command_is_stamped_on_arrival() -> None:
+    async with running() as rig, rig.streaming():
+        rig.client.engage()
+        rig.client.send_dict({"type": "vehicle_state_command", "gear": int(Gear.DRIVE)})
+        await rig.until(lambda: rig.ecu.model.gear == Gear.DRIVE, timeout=3)
+        await asyncio.sleep(0.5)
+        kinds = {m.get("report") for m in rig.client.drain() if m["type"] == "safety_report"}
+        assert "state_transition_timeout" not in kinds  # satisfied in time, on one clock
+        assert rig.gateway.counts["unstamped"] >= 1

@@ -247,6 +247,8 @@ class Gateway:
             names = ", ".join(sorted(missing))
             self.reject(item, "feature_not_enabled", f"not enabled here: {names}")
             return
+        # On the gateway's clock, like the reports it is checked against (transition timeouts).
+        state = replace(state, stamp_ns=self._stamp(state.stamp_ns, item.arrived_ns))
         self._make_safe(item, self._last_input or _neutral(self.kind), state)
 
     def _control_command(self, item: Received, msg: wire.Inbound) -> None:
