@@ -262,18 +262,27 @@ def physical_range(signal: Signal) -> tuple[float, float]:
     return lo, hi
 
 
-def _signal_mask(signal: Signal, length: int) -> bytes:
-    """The bytes of a frame with only ``signal``'s bits set."""
-    mask = bytearray(length)
+def _signal_bits(signal: Signal) -> list[int]:
+    """The frame bit positions of ``signal``, least significant first."""
+    bits = []
     pos = signal.start
     for _ in range(signal.length):
-        mask[pos // 8] |= 1 << (pos % 8)
+        bits.append(pos)
         if signal.byte_order == "little_endian":
             pos += 1
         elif pos % 8 == 0:
             pos += 15  # Motorola: from the lowest bit of a byte to the highest of the next
         else:
             pos -= 1
+    # Intel signals start at their least significant bit, Motorola ones at their most.
+    return bits if signal.byte_order == "little_endian" else bits[::-1]
+
+
+def _signal_mask(signal: Signal, length: int) -> bytes:
+    """The bytes of a frame with only ``signal``'s bits set."""
+    mask = bytearray(length)
+    for pos in _signal_bits(signal):
+        mask[pos // 8] |= 1 << (pos % 8)
     return bytes(mask)
 
 
@@ -315,11 +324,17 @@ class MessageCodec:
         self.checksum_kind = spec.checksum.kind if spec.checksum else ChecksumKind.NONE
         self._checksum_mask = b""
         self._checksum_width = 0
+        self._checksum_bits: list[int] | None = None
         if self.checksum_signal is not None:
             sig = message.get_signal_by_name(self.checksum_signal)
             self._checksum_mask = _signal_mask(sig, self.length)
             self._checksum_width = sig.length
+            if sig.scale == 1 and sig.offset == 0 and not sig.is_signed and not sig.is_float:
+                # A plain unsigned field: the checksum is written into the bytes directly.
+                self._checksum_bits = _signal_bits(sig)
         self._active = self._active_signals()
+        self._base = {sig.name: _neutral(sig) for sig in self._active} | constants
+        self._ranges = {b.signal.name: physical_range(b.signal) for b in bindings}
         self._tolerance = {
             b.signal.name: abs(b.signal.scale) / 2 + 1e-9 for b in bindings if not b.signal.is_float
         }
@@ -354,8 +369,7 @@ class MessageCodec:
 
         Raises :class:`EncodeMismatchError` when the bytes do not decode back to the values.
         """
-        physical: dict[str, float] = {sig.name: _neutral(sig) for sig in self._active}
-        physical.update(self.constants)
+        physical = dict(self._base)
         if self.enable_signal:
             physical[self.enable_signal] = 1.0 if enable else 0.0
         if self.counter_signal:
@@ -367,14 +381,22 @@ class MessageCodec:
             p = b.conversion.to_physical(abs(value) if b.absolute or b.sign_from_gear else value)
             if p is None or not math.isfinite(p):
                 continue
-            lo, hi = physical_range(b.signal)
+            lo, hi = self._ranges[b.signal.name]
             physical[b.signal.name] = min(max(lo, p), hi)
         if self.checksum_signal:
             physical[self.checksum_signal] = 0.0
         data = self._encode(physical)
         if self.checksum_signal and self.checksum_kind is not ChecksumKind.NONE:
-            physical[self.checksum_signal] = float(self.checksum(data))
-            data = self._encode(physical)
+            value = self.checksum(data)
+            physical[self.checksum_signal] = float(value)
+            if self._checksum_bits is None:
+                data = self._encode(physical)
+            else:
+                frame = bytearray(data)  # the checksum bits are 0 in the first encoding
+                for k, pos in enumerate(self._checksum_bits):
+                    if value >> k & 1:
+                        frame[pos // 8] |= 1 << (pos % 8)
+                data = bytes(frame)
         self._verify(data, physical)
         return data
 
@@ -393,7 +415,8 @@ class MessageCodec:
     def _verify(self, data: bytes, physical: dict[str, float]) -> None:
         """Judge the bytes sent: decode them and compare with what was meant."""
         back = self._decode(data)
-        for name, tol in self._tolerance.items():
+        exact = [n for n in (self.enable_signal, self.counter_signal, self.checksum_signal) if n]
+        for name, tol in [*self._tolerance.items(), *((n, 0.0) for n in exact)]:
             got = back[name]
             if abs(got - physical[name]) > tol:
                 msg = f"{self.name}.{name}: meant {physical[name]}, the bytes say {got}"
