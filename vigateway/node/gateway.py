@@ -400,6 +400,7 @@ class Gateway:
         try:
             deadline = loop.time()
             cycle = 0
+            prompted = False
             while not self._done.is_set():
                 sent_at = loop.time()
                 self.tx_cycle(state=cycle % state_every == 0)
@@ -409,11 +410,20 @@ class Gateway:
                 if now > deadline + period_s:  # fell far behind: start from now
                     self.counts["tx_overrun"] += 1
                     deadline = now
-                if await self._wait_for_cycle(deadline, sent_at + period_s / 2):
-                    # A fresh command: send it now and keep the cycle from here.
+                # A fresh command may follow a cycle frame at once, another fresh command half
+                # a cycle after it: at most about twice the cycle rate.
+                earliest = sent_at + period_s / 2 if prompted else sent_at
+                prompted = await self._wait_for_cycle(deadline, earliest)
+                if prompted:
+                    # A fresh command: send it now, and hold the next cycle frame a quarter
+                    # cycle longer, so that a stack at the cycle rate is sent on its commands.
                     self.counts["tx_prompt"] += 1
-                    deadline = loop.time()
+                    deadline = loop.time() + period_s / 4
                     continue
+                # Let a command that arrived during the precise sleep reach the safety task
+                # (datagram -> queue -> task: two turns of the loop), so this frame carries it.
+                await asyncio.sleep(0)
+                await asyncio.sleep(0)
                 lateness = loop.time() - deadline
                 if len(self.tx_lateness_ns) < 100_000:
                     self.tx_lateness_ns.append(round(lateness * 1e9))
@@ -423,8 +433,7 @@ class Gateway:
     async def _wait_for_cycle(self, deadline: float, earliest_prompt: float) -> bool:
         """Sleep until ``deadline``; return True early when a fresh command should go out now.
 
-        A fresh command goes out at once (``tx_on_command``), but never sooner than half a
-        cycle after the previous frame, so the frame rate stays below twice the cycle rate.
+        A fresh command goes out at once (``tx_on_command``) from ``earliest_prompt`` on.
         The loop's timers wake in whole milliseconds (epoll), so the last ``_FINE_S`` before a
         deadline are slept precisely with ``time.sleep``, holding the loop that long at most.
         """
@@ -471,6 +480,7 @@ class Gateway:
             control, state_cmd = self.control, self.state
         else:
             control, state_cmd = _neutral(self.kind), VehicleStateCommand()
+        self._tx_prompt = False  # whatever is fresh goes out in this frame
         status = self.platform.send_control_command(control)
         if state:
             self.platform.send_state_command(state_cmd)
