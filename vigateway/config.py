@@ -92,8 +92,8 @@ class NodeSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     cycle_time_ms: Annotated[float, _range(5, 1000)] = 20
     """TX cycle: the latest safe command is sent every cycle."""
     tx_on_command: bool = True
-    """Send a fresh command at once (not before half a cycle after the last frame), and keep
-    the cycle from there; false: only on the cycle."""
+    """Send a fresh command at once (after a cycle frame, or half a cycle after another fresh
+    one), then the cycle from there; false: only on the cycle."""
     control_command: ControlKind = "ackermann"
     """The one control command kind accepted (basic = VehicleControlCommand)."""
     features: list[ViFeature] = msgspec.field(default_factory=list)
