@@ -20,6 +20,7 @@ from dataclasses import replace
 from typing import Any
 
 from vigateway import wire
+from vigateway.auth import Signer
 from vigateway.errors import LinkError
 
 
@@ -45,10 +46,13 @@ class GatewayClient:
         self.inbox = inbox
         self._renew: asyncio.Task[None] | None = None
         self.json = True
+        self.signer: Signer | None = None
 
     @classmethod
-    async def connect(cls, host: str = "127.0.0.1", port: int = 47800) -> GatewayClient:
-        """Open a UDP socket towards the gateway."""
+    async def connect(
+        cls, host: str = "127.0.0.1", port: int = 47800, *, key: bytes | None = None
+    ) -> GatewayClient:
+        """Open a UDP socket towards the gateway; with ``key``, every datagram is signed."""
         loop = asyncio.get_running_loop()
         inbox: asyncio.Queue[dict[str, Any]] = asyncio.Queue(10_000)
         try:
@@ -58,11 +62,14 @@ class GatewayClient:
         except OSError as err:
             msg = f"cannot reach the gateway at {host}:{port}: {err.strerror or err}"
             raise LinkError(msg) from err
-        return cls(transport, inbox)
+        client = cls(transport, inbox)
+        if key is not None:
+            client.signer = Signer(key)
+        return client
 
     def send_bytes(self, data: bytes) -> None:
-        """Send one raw datagram."""
-        self._transport.sendto(data)
+        """Send one datagram (signed, if the client has a key)."""
+        self._transport.sendto(self.signer(data) if self.signer is not None else data)
 
     def send(self, command: object) -> None:
         """Send a command of the message model (stamped now if it has no stamp)."""

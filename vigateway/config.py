@@ -13,6 +13,7 @@ types and out-of-range values are a :class:`~vigateway.errors.ConfigError` such 
 
 from __future__ import annotations
 
+import ipaddress
 import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -144,6 +145,10 @@ class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     queue_size: Annotated[int, _range(1, 100_000)] = 64
     subscription_ttl_s: Annotated[float, _range(0.1, 3600)] = 10.0
     """A subscriber is dropped this long after its last datagram."""
+    key_file: str | None = None
+    """Accept only datagrams signed with this key (HMAC-SHA256; the file mode must be 0600)."""
+    auth_max_age_ms: Annotated[float, _range(1, 60_000)] = 1000
+    """Signed datagrams stamped further than this from the gateway's clock are refused."""
 
 
 class SimSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -248,16 +253,32 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
     bus = BusSettings(raw.bus.interface, raw.bus.channel, raw.bus.bitrate, raw.bus.fd)
     safety = _safety(raw.safety, path)
     _check_watchdog(raw, safety.state_machine, path)
+    link = raw.link
+    if link.key_file is not None:
+        link = msgspec.structs.replace(link, key_file=str(_resolve(base, link.key_file)))
+    _check_link(link, path)
     return Config(
         safety=safety,
         platform=platform,
         bus=bus,
         node=raw.node,
         watchdog=raw.watchdog,
-        link=raw.link,
+        link=link,
         sim=raw.sim,
         path=Path(path) if base is not None else None,
     )
+
+
+def _check_link(link: LinkSection, path: str) -> None:
+    """A link that other hosts can reach must be authenticated."""
+    host = link.udp_host
+    try:
+        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = False
+    if not loopback and link.key_file is None:
+        msg = f"{host!r} is reachable from other hosts: set link.key_file, or bind 127.0.0.1"
+        raise ConfigError(msg, path=path, key="link.udp_host")
 
 
 def _check_watchdog(raw: _File, machine: StateMachineConfig, path: str) -> None:

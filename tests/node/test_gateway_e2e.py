@@ -15,6 +15,7 @@ import msgspec
 import pytest
 
 from vigateway import wire
+from vigateway.client import GatewayClient
 from vigateway.errors import BusError
 from vigateway.messages import (
     AckermannControlCommand,
@@ -289,3 +290,34 @@ async def test_an_unstamped_state_command_is_stamped_on_arrival() -> None:
         kinds = {m.get("report") for m in rig.client.drain() if m["type"] == "safety_report"}
         assert "state_transition_timeout" not in kinds  # satisfied in time, on one clock
         assert rig.gateway.counts["unstamped"] >= 1
+
+
+async def test_an_authenticated_link(tmp_path: Path) -> None:
+    key_file = tmp_path / "link.key"
+    key_file.write_bytes(b"s" * 32)
+    key_file.chmod(0o600)
+    async with running(link={"key_file": str(key_file)}) as rig:
+        # The harness's own client is unsigned: everything it sends is refused.
+        rig.client.drain()
+        rig.client.send(drive())
+        error = await rig.client.wait_for("error")
+        assert error["code"] == "auth_required"
+        host, port = rig.gateway.link.udp_address or ("", 0)
+        signed = await GatewayClient.connect(host, port, key=b"s" * 32)
+        wrong = await GatewayClient.connect(host, port, key=b"t" * 32)
+        try:
+            await signed.subscribe()
+            signed.engage()
+            signed.send(VehicleStateCommand(gear=Gear.DRIVE))
+            for _ in range(50):
+                signed.send(drive())
+                wrong.send(drive())
+                await asyncio.sleep(0.02)
+            assert rig.gateway.platform.engaged
+            assert rig.ecu.model.velocity_mps > 0
+            mac = await wrong.wait_for("error")
+            assert mac["code"] == "bad_mac"
+            assert rig.gateway.link.counts["rejected_bad_mac"] >= 50
+        finally:
+            signed.close()
+            wrong.close()

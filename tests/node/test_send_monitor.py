@@ -120,3 +120,37 @@ def test_render_the_screen() -> None:
     assert "faults brake" in screen
     assert "clamp_past_threshold acceleration: 6.0 -> 3.0" in screen
     assert render({}, deque()) == "waiting for the gateway ..."
+
+
+@pytest.mark.asyncio
+async def test_send_signs_with_a_key_file(tmp_path: Path) -> None:
+    key_file = tmp_path / "link.key"
+    key_file.write_bytes(b"q" * 32)
+    key_file.chmod(0o600)
+    async with running(link={"key_file": str(key_file)}) as rig:
+        _, port = rig.gateway.link.udp_address or ("", 0)
+        args = build_parser().parse_args(
+            [
+                "send",
+                "--port",
+                str(port),
+                "--key-file",
+                str(key_file),
+                "--engage",
+                "--gear",
+                "drive",
+                "--speed",
+                "2",
+                "--duration",
+                "0.5",
+            ]
+        )
+        out = io.StringIO()
+        await send(args, out)
+        assert rig.gateway.platform.engaged
+        assert rig.gateway.link.counts["accepted"] > 10
+        assert not any(
+            k.startswith("rejected_") and v
+            for k, v in rig.gateway.link.counts.items()
+            if k != "rejected_auth_required"
+        )

@@ -14,6 +14,7 @@ import time
 from collections import deque
 from typing import Any, TextIO
 
+from vigateway.auth import load_key
 from vigateway.cli.send import add_link_arguments
 from vigateway.client import GatewayClient
 
@@ -62,9 +63,11 @@ def render(latest: dict[str, dict[str, Any]], reports: deque[dict[str, Any]]) ->
     return "\n".join(lines) or "waiting for the gateway ..."
 
 
-async def monitor(host: str, port: int, duration: float | None, out: TextIO) -> int:
+async def monitor(
+    host: str, port: int, duration: float | None, out: TextIO, key: bytes | None = None
+) -> int:
     """Subscribe and show what comes."""
-    client = await GatewayClient.connect(host, port)
+    client = await GatewayClient.connect(host, port, key=key)
     await client.subscribe()
     latest: dict[str, dict[str, Any]] = {}
     reports: deque[dict[str, Any]] = deque(maxlen=8)
@@ -90,6 +93,7 @@ async def monitor(host: str, port: int, duration: float | None, out: TextIO) -> 
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        return asyncio.run(monitor(args.host, args.port, args.duration, sys.stdout))
+        key = load_key(args.key_file) if args.key_file else None
+        return asyncio.run(monitor(args.host, args.port, args.duration, sys.stdout, key))
     except KeyboardInterrupt:
         return 0

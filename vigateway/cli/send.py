@@ -19,6 +19,7 @@ from typing import TextIO
 import msgspec
 
 from vigateway import wire
+from vigateway.auth import load_key
 from vigateway.client import GatewayClient
 from vigateway.errors import ConfigError
 
@@ -34,6 +35,7 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
     """Where the gateway's command link is."""
     parser.add_argument("--host", default="127.0.0.1", help="gateway address (127.0.0.1)")
     parser.add_argument("--port", type=int, default=47800, help="gateway UDP port (47800)")
+    parser.add_argument("--key-file", metavar="FILE", help="sign every datagram with this key")
 
 
 def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -89,7 +91,8 @@ async def send(args: argparse.Namespace, out: TextIO | None = None) -> int:
     """Send as the options say; print the replies."""
     stream = out if out is not None else sys.stdout
     messages = load_script(args.script) if args.script else _steady(args)
-    client = await GatewayClient.connect(args.host, args.port)
+    key = load_key(args.key_file) if args.key_file else None
+    client = await GatewayClient.connect(args.host, args.port, key=key)
     try:
         await client.subscribe()  # the safety reports come to subscribers
         if args.engage:

@@ -31,6 +31,7 @@ import msgspec
 import structlog
 
 from vigateway import wire
+from vigateway.auth import Verifier, load_key
 from vigateway.config import Config
 from vigateway.messages import (
     AckermannControlCommand,
@@ -141,6 +142,10 @@ class Gateway:
         self._steer_filter = LowPassFilter(node.steer_filter_hz) if node.steer_filter_hz else None
         self.queue: asyncio.Queue[Received | None] = asyncio.Queue(config.link.queue_size)
         self.link = LinkServer(config.link, self.queue)
+        if config.link.key_file is not None:
+            self.link.verifier = Verifier(
+                load_key(config.link.key_file), config.link.auth_max_age_ms
+            )
         self.counts: Counter[str] = Counter()
         self.control: ControlCommand | None = None
         self.state: VehicleStateCommand = VehicleStateCommand()

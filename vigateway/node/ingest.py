@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from vigateway import wire
+from vigateway.auth import HEADER_BYTES, AuthError, Verifier, is_signed
 from vigateway.config import LinkSection
 from vigateway.errors import LinkError
 
@@ -56,6 +57,8 @@ class LinkServer:
     _senders: dict[Address, _Sender] = field(default_factory=dict)
     _transports: list[asyncio.DatagramTransport] = field(default_factory=list)
     udp_address: tuple[str, int] | None = None
+    verifier: Verifier | None = None
+    """Set: only signed datagrams are accepted (see :mod:`vigateway.auth`)."""
 
     async def start(self) -> None:
         """Open the UDP endpoint (and the Unix socket, if configured)."""
@@ -99,15 +102,17 @@ class LinkServer:
         """Check one datagram and queue it, or answer with an error."""
         now_ns = time.monotonic_ns()
         self.counts["datagrams"] += 1
-        json = wire.is_json(data)
+        json = wire.is_json(data[HEADER_BYTES:] if is_signed(data) else data)
         sender = self._sender(addr, now_ns, json, transport)
         if len(data) > self.settings.max_datagram_bytes:
             return self.reject(addr, transport, json, "oversize", f"{len(data)} bytes")
         if not self._take_token(sender, now_ns):
             return self.reject(addr, transport, json, "rate_limited", "too many datagrams")
         try:
+            if self.verifier is not None:
+                data = self.verifier.verify(data, addr)
             message = wire.decode(data)
-        except wire.WireError as err:
+        except (AuthError, wire.WireError) as err:
             return self.reject(addr, transport, json, err.code, err.reason)
         if isinstance(message, wire.SubscribeIn):
             ttl_ns = round(self.settings.subscription_ttl_s * 1e9)

@@ -1,0 +1,113 @@
+"""Authenticated link datagrams: HMAC-SHA256, a strictly increasing sequence, a maximum age.
+
+A signed datagram is the message (JSON or msgpack, as unsigned) behind a 52-byte header::
+
+    b"VGA1" | seq: u64 | stamp_ns: u64 (CLOCK_REALTIME) | mac: 32 bytes | message
+
+``mac = HMAC-SHA256(key, b"VGA1" | seq | stamp_ns | message)``. The gateway accepts a datagram
+only with a valid MAC, a sequence number above the last one accepted from that sender, and a
+stamp within the maximum age of its own clock. The key is a file that only its owner may read.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import stat
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vigateway.errors import ConfigError
+
+MAGIC = b"VGA1"
+_HEADER = struct.Struct(">4sQQ32s")
+HEADER_BYTES = _HEADER.size
+
+
+class AuthError(ValueError):
+    """A datagram that fails authentication; ``code`` says which way."""
+
+    def __init__(self, code: str, reason: str) -> None:
+        super().__init__(reason)
+        self.code = code
+        self.reason = reason
+
+
+def load_key(path: str | Path) -> bytes:
+    """Read a key file, refusing one that group or others may read."""
+    p = Path(path)
+    try:
+        mode = p.stat().st_mode
+        key = p.read_bytes().strip()
+    except OSError as err:
+        raise ConfigError(f"cannot read: {err.strerror or err}", path=str(p)) from err
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        mode_text = f"{stat.S_IMODE(mode):o}"
+        msg = f"the key file is readable by group or others (mode {mode_text}); chmod 600 it"
+        raise ConfigError(msg, path=str(p))
+    if len(key) < 16:
+        msg = "the key must have at least 16 bytes (e.g. head -c 32 /dev/urandom | base64)"
+        raise ConfigError(msg, path=str(p))
+    return key
+
+
+def _mac(key: bytes, seq: int, stamp_ns: int, message: bytes) -> bytes:
+    header = MAGIC + struct.pack(">QQ", seq, stamp_ns)
+    return hmac.new(key, header + message, hashlib.sha256).digest()
+
+
+def sign(key: bytes, seq: int, message: bytes, stamp_ns: int | None = None) -> bytes:
+    """The signed datagram of ``message``."""
+    stamp = time.time_ns() if stamp_ns is None else stamp_ns
+    return _HEADER.pack(MAGIC, seq, stamp, _mac(key, seq, stamp, message)) + message
+
+
+def is_signed(data: bytes) -> bool:
+    """Whether a datagram carries the signature header."""
+    return data[:4] == MAGIC
+
+
+@dataclass
+class Verifier:
+    """Checks signed datagrams; remembers the last sequence number of each sender."""
+
+    key: bytes
+    max_age_ms: float = 1000.0
+    clock: Any = time.time_ns
+    _last_seq: dict[Any, int] = field(default_factory=dict)
+
+    def verify(self, data: bytes, sender: object) -> bytes:
+        """The message inside a signed datagram, or AuthError."""
+        if not is_signed(data):
+            raise AuthError("auth_required", "this gateway takes signed datagrams only")
+        if len(data) < HEADER_BYTES:
+            raise AuthError("bad_mac", "truncated signature header")
+        _, seq, stamp_ns, mac = _HEADER.unpack_from(data)
+        message = data[HEADER_BYTES:]
+        if not hmac.compare_digest(mac, _mac(self.key, seq, stamp_ns, message)):
+            raise AuthError("bad_mac", "the signature does not match")
+        if abs(self.clock() - stamp_ns) > self.max_age_ms * 1_000_000:
+            raise AuthError(
+                "too_old", f"stamp outside {self.max_age_ms:g} ms of the gateway's clock"
+            )
+        last = self._last_seq.get(sender)
+        if last is not None and seq <= last:
+            raise AuthError("replay", f"sequence {seq} not above {last}")
+        self._last_seq[sender] = seq
+        return message
+
+
+class Signer:
+    """Signs datagrams with a sequence that increases across restarts (it starts from time)."""
+
+    def __init__(self, key: bytes) -> None:
+        self.key = key
+        self._seq = time.time_ns()
+
+    def __call__(self, message: bytes) -> bytes:
+        """The signed datagram."""
+        self._seq += 1
+        return sign(self.key, self._seq, message)
