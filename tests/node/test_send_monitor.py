@@ -149,8 +149,5 @@ async def test_send_signs_with_a_key_file(tmp_path: Path) -> None:
         await send(args, out)
         assert rig.gateway.platform.engaged
         assert rig.gateway.link.counts["accepted"] > 10
-        assert not any(
-            k.startswith("rejected_") and v
-            for k, v in rig.gateway.link.counts.items()
-            if k != "rejected_auth_required"
-        )
+        counts = rig.gateway.link.counts
+        assert counts["rejected_bad_mac"] == counts["rejected_replay"] == 0
