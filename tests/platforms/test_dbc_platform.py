@@ -173,3 +173,23 @@ def test_raptor_restated() -> None:
     assert int.from_bytes(data[0:2], "little", signed=True) == round(
         0.1 * 14.8 * 180 / math.pi * 10
     )
+
+
+def test_a_frame_that_failed_to_go_out_uses_no_counter_value() -> None:
+    sent: list[can.Message] = []
+    fail = {"next": False}
+
+    def send(frame: can.Message) -> None:
+        if fail["next"]:
+            fail["next"] = False
+            raise BusError("no buffer space")
+        sent.append(frame)
+
+    platform = ReferencePlatform.from_files(send)
+    codec = next(c for c in platform.mapping.tx if c.name == "VGW_ControlCmd")
+    platform.send_control_command(VehicleControlCommand())
+    fail["next"] = True
+    assert platform.send_control_command(VehicleControlCommand()) is PlatformStatus.BUS_ERROR
+    platform.send_control_command(VehicleControlCommand())
+    counters = [codec.decode(bytes(f.data)).counter for f in sent if f.arbitration_id == 0x100]
+    assert counters == [0, 1]  # the receiver sees no gap

@@ -34,6 +34,10 @@ def test_rolling_counter_wraps() -> None:
     counter = RollingCounter(2)
     assert [counter.next() for _ in range(6)] == [0, 1, 2, 3, 0, 1]
     assert counter.modulus == 4
+    assert counter.peek() == 2
+    assert counter.peek() == 2  # peeking does not advance
+    counter.advance()
+    assert counter.next() == 3
     with pytest.raises(ValueError, match="counter bits"):
         RollingCounter(0)
 

@@ -14,7 +14,6 @@ default three cycles) or when ``max_rejections`` frames of it in a row were reje
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +45,7 @@ from vigateway.platforms.base import (
     ViFeature,
     register_platform,
     repo_file,
+    tire_angle_for_curvature,
 )
 from vigateway.platforms.integrity import CounterCheck, RollingCounter
 from vigateway.platforms.mapping import (
@@ -91,8 +91,7 @@ def control_fields(command: ControlCommand, wheelbase_m: float) -> tuple[str, di
             return "control", {
                 "speed_mps": command.velocity_mps,
                 "curvature": command.curvature,
-                # Kinematic bicycle: tan(steer) = wheelbase * curvature.
-                "steer_rad": math.atan(wheelbase_m * command.curvature),
+                "steer_rad": tire_angle_for_curvature(command.curvature, wheelbase_m),
             }
         case RawControlCommand():
             return "raw", {
@@ -180,6 +179,11 @@ class DbcPlatform(PlatformInterface):
     def features(self) -> frozenset[ViFeature]:
         """The features this vehicle supports through its mapping."""
         return type(self).supported_features or self._features
+
+    @property
+    def wheelbase_m(self) -> float:
+        """The wheelbase the mapping gives."""
+        return self.mapping.platform.wheelbase_m
 
     @property
     def state_cycle_ms(self) -> float | None:
@@ -282,11 +286,10 @@ class DbcPlatform(PlatformInterface):
         for codec in codecs:
             if not engaged and codec.spec.when_disengaged == "silent":
                 continue
+            counter = self._tx_counters[codec.name]
             try:
                 data = codec.encode(
-                    values if engaged else {},
-                    enable=engaged,
-                    counter=self._tx_counters[codec.name].next(),
+                    values if engaged else {}, enable=engaged, counter=counter.peek()
                 )
             except EncodeMismatchError:
                 self._counts["tx_mismatch"] += 1
@@ -300,6 +303,8 @@ class DbcPlatform(PlatformInterface):
             )
             if not self._transmit(frame):
                 return PlatformStatus.BUS_ERROR
+            # Only a frame that went out uses up a counter value: the receiver expects +1.
+            counter.advance()
         if status is PlatformStatus.OK and not engaged:
             return PlatformStatus.NOT_ENGAGED
         return status

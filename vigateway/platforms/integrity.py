@@ -96,9 +96,17 @@ class RollingCounter:
         """The number of counter values."""
         return self._modulus
 
+    def peek(self) -> int:
+        """The value the next frame carries."""
+        return (self._value + 1) % self._modulus
+
+    def advance(self) -> None:
+        """The frame with :meth:`peek`'s value went out."""
+        self._value = self.peek()
+
     def next(self) -> int:
         """Advance and return the counter."""
-        self._value = (self._value + 1) % self._modulus
+        self.advance()
         return self._value
 
 
