@@ -56,6 +56,7 @@ class Rig:
     ecu: SimEcu
     client: GatewayClient
     shutdown: asyncio.Event
+    task: asyncio.Task[None]
 
     async def stream(
         self, seconds: float, make: Callable[[], object] = drive, rate_hz: float = 50
@@ -111,4 +112,4 @@ async def running(
             section = msgspec.structs.replace(current, **changes)
         config = dataclasses.replace(config, **{name: section})
     async with local_system(config, wrap_send=wrap_send) as system:
-        yield Rig(system.gateway, system.ecu, system.client, system.shutdown)
+        yield Rig(system.gateway, system.ecu, system.client, system.shutdown, system.task)

@@ -48,7 +48,12 @@ from vigateway.messages import (
 )
 from vigateway.node.ingest import LinkServer, Received
 from vigateway.node.sdnotify import SdNotify
-from vigateway.platforms.base import PlatformInterface, PlatformStatus, ViFeature
+from vigateway.platforms.base import (
+    PlatformInterface,
+    PlatformStatus,
+    ViFeature,
+    tire_angle_for_curvature,
+)
 from vigateway.safety import (
     LowPassFilter,
     SafeCommands,
@@ -190,10 +195,7 @@ class Gateway:
         """After a crash: try once to leave the vehicle disengaged."""
         self._done.set()
         with contextlib.suppress(Exception):
-            self.platform.handle_mode_change_request(Mode.MANUAL)
-            send = getattr(self.platform, "send_disengaged", None)
-            if send is not None:
-                send()
+            self.platform.send_disengaged()
         self.log.error("gateway_failed", action="sent disengaged frames")
 
     async def _ingest(self) -> None:
@@ -333,15 +335,15 @@ class Gateway:
         if not isinstance(command, HighLevelControlCommand):
             return command
         limits = self.sm.config
-        wheelbase = getattr(getattr(self.platform, "mapping", None), "platform", None)
-        wheelbase_m = wheelbase.wheelbase_m if wheelbase is not None else 2.7
         speed, _ = limits.speed_limits.clamp(command.velocity_mps)
         measured = self.sm.odometry.velocity_mps
         accel, _ = limits.accel_limits.clamp(
             self.config.node.high_level_gain_per_s * (speed - measured)
         )
         curvature, _ = limits.curvature_limits.clamp(command.curvature)
-        steer, _ = limits.front_wheel_limits.clamp(math.atan(wheelbase_m * curvature))
+        steer, _ = limits.front_wheel_limits.clamp(
+            tire_angle_for_curvature(curvature, self.platform.wheelbase_m)
+        )
         return AckermannControlCommand(
             stamp_ns=command.stamp_ns,
             lateral=AckermannLateralCommand(command.stamp_ns, steer, 0.0),

@@ -37,6 +37,8 @@ class LocalSystem:
     shutdown: asyncio.Event
     channel: str
     """The virtual bus channel (another bus opened on it sees every frame)."""
+    task: asyncio.Task[None]
+    """The gateway's run (it ends with the gateway's error, if the gateway fails)."""
 
 
 @contextlib.asynccontextmanager
@@ -75,7 +77,7 @@ async def local_system(
         await client.subscribe()
         while gateway.platform.odometry is None:
             await asyncio.sleep(0.01)
-        yield LocalSystem(gateway, ecu, client, shutdown, channel)
+        yield LocalSystem(gateway, ecu, client, shutdown, channel, task)
     finally:
         shutdown.set()
         with contextlib.suppress(Exception):

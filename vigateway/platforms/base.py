@@ -17,6 +17,7 @@ importing it by declaring an entry point in the group ``vigateway.platforms``::
 from __future__ import annotations
 
 import difflib
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,6 +43,7 @@ FrameSender = Callable[[can.Message], None]
 """Sends one frame; raises :class:`~vigateway.errors.BusError` when the bus refuses it."""
 
 ENTRY_POINT_GROUP = "vigateway.platforms"
+DEFAULT_WHEELBASE_M = 2.7
 
 
 class PlatformStatus(StrEnum):
@@ -94,11 +96,29 @@ class PlatformExtras:
         return any(self.faults.values())
 
 
+def tire_angle_for_curvature(curvature: float, wheelbase_m: float) -> float:
+    """The front tire angle of a path curvature [1/m] (kinematic bicycle: tan = L * k)."""
+    return math.atan(wheelbase_m * curvature)
+
+
 class PlatformInterface(ABC):
     """One kind of vehicle. Subclasses implement the operations and declare their features."""
 
     name: ClassVar[str] = ""
     supported_features: ClassVar[frozenset[ViFeature]] = frozenset()
+
+    @property
+    def wheelbase_m(self) -> float:
+        """The vehicle's wheelbase, for curvature commands (override with the real one)."""
+        return DEFAULT_WHEELBASE_M
+
+    def send_disengaged(self) -> PlatformStatus:
+        """Leave the vehicle to its driver now (the gateway's last act when it fails).
+
+        The default asks to disengage; platforms that can should also send their disengaged
+        frames at once.
+        """
+        return self.handle_mode_change_request(Mode.MANUAL)
 
     @classmethod
     def create(
