@@ -194,9 +194,11 @@ class Gateway:
     def _last_attempt(self) -> None:
         """After a crash: try once to leave the vehicle disengaged."""
         self._done.set()
+        # Nothing here may hide the error that ended the gateway.
         with contextlib.suppress(Exception):
             self.platform.send_disengaged()
-        self.log.error("gateway_failed", action="sent disengaged frames")
+        with contextlib.suppress(Exception):
+            self.log.error("gateway_failed", action="sent disengaged frames")
 
     async def _ingest(self) -> None:
         await self.link.start()
