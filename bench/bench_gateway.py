@@ -46,7 +46,7 @@ from vigateway.platforms.factory import build_platform
 from vigateway.safety.supervisor import Phase
 
 ROOT = Path(__file__).resolve().parents[1]
-DB = cantools.database.load_file(str(ROOT / "dbc" / "vigateway_dbw.dbc"))
+DB = cantools.database.load_file(str(ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"))
 CONTROL = DB.get_message_by_name("VGW_ControlCmd")
 CONFIG = """
 [platform]

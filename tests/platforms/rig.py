@@ -28,7 +28,7 @@ MS = 1_000_000
 PLATFORM_FILES: dict[str, tuple[Path | None, Path | None]] = {
     "reference": (None, None),
     "raptor": (None, RAPTOR_DBC),
-    "dbc": (ROOT / "configs" / "platforms" / "reference.toml", None),
+    "dbc": (ROOT / "vigateway" / "platforms" / "mappings" / "reference.toml", None),
 }
 
 

@@ -25,7 +25,7 @@ from vigateway.safety import DbwState
 
 from .rig import RAPTOR_DBC, ROOT, Rig
 
-REFERENCE = ROOT / "configs" / "platforms" / "reference.toml"
+REFERENCE = ROOT / "vigateway" / "platforms" / "mappings" / "reference.toml"
 
 
 def sent_values(rig: Rig, message: str) -> dict[str, float]:
@@ -137,7 +137,7 @@ def test_a_mapping_that_lacks_a_declared_feature_is_refused(tmp_path: Path) -> N
     text = REFERENCE.read_text().replace('signals.HornCmd = "horn"\n', "")
     text = text.replace(
         'dbc = "../../dbc/vigateway_dbw.dbc"',
-        f'dbc = "{(ROOT / "dbc" / "vigateway_dbw.dbc").as_posix()}"',
+        f'dbc = "{(ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc").as_posix()}"',
     )
     path = tmp_path / "nohorn.toml"
     path.write_text(text)

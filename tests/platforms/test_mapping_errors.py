@@ -16,7 +16,7 @@ from vigateway.platforms.mapping import load_mapping
 
 from .rig import ROOT
 
-DBC = (ROOT / "dbc" / "vigateway_dbw.dbc").as_posix()
+DBC = (ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc").as_posix()
 
 GOOD = f'''
 [platform]

@@ -58,7 +58,7 @@ def test_entry_point_platform_is_found_by_name(
         from vigateway.platforms.dbc import DbcPlatform
 
         class FakeCar(DbcPlatform):
-            default_mapping = "configs/platforms/reference.toml"
+            default_mapping = "platforms/mappings/reference.toml"
         """,
         "fakecar:FakeCar",
     )

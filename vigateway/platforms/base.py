@@ -236,6 +236,6 @@ def get_platform(name: str) -> type[PlatformInterface]:
     raise ConfigError(msg)
 
 
-def repo_file(relative: str) -> Path:
-    """A file of the source tree (configs/, dbc/), for the defaults of built-in platforms."""
-    return Path(__file__).resolve().parents[2] / relative
+def package_file(relative: str) -> Path:
+    """A file installed with the package (``dbc/``, ``platforms/mappings/``)."""
+    return Path(__file__).resolve().parents[1] / relative

@@ -12,9 +12,9 @@ __all__ = ["GenericDbcPlatform", "RaptorPlatform", "ReferencePlatform"]
 
 @register_platform("reference")
 class ReferencePlatform(DbcPlatform):
-    """The project's own DBW protocol, ``dbc/vigateway_dbw.dbc`` (see ``dbc/README.md``)."""
+    """The project's own DBW protocol, ``vigateway/dbc/vigateway_dbw.dbc`` (see its README.md)."""
 
-    default_mapping: ClassVar[str | None] = "configs/platforms/reference.toml"
+    default_mapping: ClassVar[str | None] = "platforms/mappings/reference.toml"
     supported_features: ClassVar[frozenset[ViFeature]] = frozenset(ViFeature)
 
 
@@ -25,7 +25,7 @@ class RaptorPlatform(DbcPlatform):
     The DBC is the user's file: give its path in the config or with ``--dbc``.
     """
 
-    default_mapping: ClassVar[str | None] = "configs/platforms/raptor.toml"
+    default_mapping: ClassVar[str | None] = "platforms/mappings/raptor.toml"
     # The parking brake request is part of the brake (control) message: not a state feature.
     supported_features: ClassVar[frozenset[ViFeature]] = frozenset(ViFeature) - {
         ViFeature.HAND_BRAKE

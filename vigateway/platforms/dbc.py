@@ -43,8 +43,8 @@ from vigateway.platforms.base import (
     PlatformStatus,
     Stamped,
     ViFeature,
+    package_file,
     register_platform,
-    repo_file,
     tire_angle_for_curvature,
 )
 from vigateway.platforms.integrity import CounterCheck, RollingCounter
@@ -115,8 +115,8 @@ class _Rx:
 class DbcPlatform(PlatformInterface):
     """A vehicle described by a mapping file and its DBC.
 
-    Subclasses that stand for a known vehicle set ``default_mapping`` (a path in the source
-    tree) and may declare ``supported_features``, which the mapping must then provide. The
+    Subclasses that stand for a known vehicle set ``default_mapping`` (a path in the
+    package) and may declare ``supported_features``, which the mapping must then provide. The
     generic platform derives its features from what the mapping carries.
     """
 
@@ -164,7 +164,7 @@ class DbcPlatform(PlatformInterface):
             msg = f"the {cls.name or cls.__name__} platform needs a mapping file"
             raise ConfigError(msg)
         if mapping is None:
-            path = repo_file(str(path))
+            path = package_file(str(path))
         return cls(load_mapping(path, dbc), send)
 
     # --- features and state ------------------------------------------------------------------
