@@ -29,7 +29,7 @@ import can
 import cantools
 import msgspec
 
-from vigateway.bus import BusSender
+from vigateway.bus import ManagedBus
 from vigateway.client import GatewayClient
 from vigateway.config import parse_config
 from vigateway.messages import (
@@ -103,8 +103,8 @@ async def _gateway_alone(
     )
     config = dataclasses.replace(config, link=msgspec.structs.replace(config.link, udp_port=0))
     channel = f"alone-{uuid.uuid4().hex}"
-    bus = can.Bus(interface="virtual", channel=channel)
-    gateway = Gateway(config, bus, build_platform(config, BusSender(bus)))
+    bus = ManagedBus(lambda: can.Bus(interface="virtual", channel=channel))
+    gateway = Gateway(config, bus, build_platform(config, bus))
     shutdown = asyncio.Event()
     task = asyncio.create_task(gateway.run(shutdown))
     while gateway.link.udp_address is None:

@@ -22,7 +22,6 @@ from typing import Annotated, Any, Literal
 import msgspec
 
 from vigateway import _toml
-from vigateway.bus import BusSettings
 from vigateway.errors import ConfigError
 from vigateway.platforms.base import ViFeature
 from vigateway.safety import (
@@ -78,6 +77,19 @@ class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     channel: str = "vigateway"
     bitrate: Annotated[int, msgspec.Meta(gt=0)] | None = None
     fd: bool = False
+    send_retries: Annotated[int, _range(0, 20)] = 3
+    """A refused send (TX queue full, ENOBUFS) is retried this many times within the cycle ..."""
+    send_retry_ms: Annotated[float, _range(0, 5)] = 0.25
+    """... this long apart (about one frame at 500 kbit/s)."""
+    failed_cycles_critical: Annotated[int, _range(1, 1000)] = 3
+    """This many TX cycles in a row that failed to send: critical."""
+    reopen_backoff_ms: Annotated[float, _range(1, 60_000)] = 100
+    """The interface went away: reopen after this long, doubling up to ..."""
+    reopen_backoff_max_ms: Annotated[float, _range(1, 600_000)] = 5000
+    error_passive_limit_ms: Annotated[float, _range(0, 600_000)] = 1000
+    """Error-passive for longer than this: critical (bus-off is at once)."""
+    error_frames_per_s: Annotated[int, _range(1, 100_000)] = 100
+    """More error frames than this within a second: critical."""
 
 
 ControlKind = Literal["ackermann", "basic", "raw", "high_level"]
@@ -129,6 +141,8 @@ class WatchdogSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, k
     """... and an explicit engage (mode_change_request AUTONOMOUS) after the stop began."""
     startup_timeout_ms: Annotated[float, _range(1, 600_000)] = 5000
     """The first vehicle reports may take this long before they count as stale."""
+    foreign_sender_hold_ms: Annotated[float, _range(1, 600_000)] = 1000
+    """A frame with one of our command ids that we did not send: critical for this long."""
 
 
 class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -191,7 +205,7 @@ class Config:
 
     safety: SafetySettings
     platform: PlatformSettings = field(default_factory=PlatformSettings)
-    bus: BusSettings = field(default_factory=BusSettings)
+    bus: BusSection = field(default_factory=BusSection)
     node: NodeSection = field(default_factory=NodeSection)
     watchdog: WatchdogSection = field(default_factory=WatchdogSection)
     link: LinkSection = field(default_factory=LinkSection)
@@ -250,7 +264,6 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
     platform = PlatformSettings(
         raw.platform.name, _resolve(base, raw.platform.mapping), _resolve(base, raw.platform.dbc)
     )
-    bus = BusSettings(raw.bus.interface, raw.bus.channel, raw.bus.bitrate, raw.bus.fd)
     safety = _safety(raw.safety, path)
     _check_watchdog(raw, safety.state_machine, path)
     link = raw.link
@@ -260,7 +273,7 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
     return Config(
         safety=safety,
         platform=platform,
-        bus=bus,
+        bus=raw.bus,
         node=raw.node,
         watchdog=raw.watchdog,
         link=link,

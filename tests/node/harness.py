@@ -13,6 +13,7 @@ import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 
+import can
 import msgspec
 
 from vigateway.client import GatewayClient
@@ -57,6 +58,8 @@ class Rig:
     client: GatewayClient
     shutdown: asyncio.Event
     task: asyncio.Task[None]
+    channel: str
+    """The virtual bus channel: another bus on it is another node."""
 
     async def stream(
         self, seconds: float, make: Callable[[], object] = drive, rate_hz: float = 50
@@ -100,6 +103,7 @@ class Rig:
 @contextlib.asynccontextmanager
 async def running(
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
+    open_bus: Callable[[str], can.BusABC] | None = None,
     **sections: dict[str, object],
 ) -> AsyncIterator[Rig]:
     """The rig, with ``node={...}``, ``link={...}`` or ``watchdog={...}`` changed."""
@@ -111,5 +115,8 @@ async def running(
         else:
             section = msgspec.structs.replace(current, **changes)
         config = dataclasses.replace(config, **{name: section})
-    async with local_system(config, wrap_send=wrap_send) as system:
-        yield Rig(system.gateway, system.ecu, system.client, system.shutdown, system.task)
+    extra = {"open_bus": open_bus} if open_bus is not None else {}
+    async with local_system(config, wrap_send=wrap_send, **extra) as system:
+        yield Rig(
+            system.gateway, system.ecu, system.client, system.shutdown, system.task, system.channel
+        )

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import can
 
-from vigateway.bus import BusSender
+from vigateway.bus import ManagedBus
 from vigateway.messages import ControlCommand, VehicleStateCommand
 from vigateway.platforms.base import get_platform
 from vigateway.platforms.dbc import DbcPlatform
@@ -51,7 +51,7 @@ class Rig:
         cls = get_platform(name)
         assert issubclass(cls, DbcPlatform)
         mapping, dbc = PLATFORM_FILES[name]
-        self.platform = cls.from_files(BusSender(self.gateway_bus), mapping, dbc)
+        self.platform = cls.from_files(ManagedBus(lambda: self.gateway_bus), mapping, dbc)
         self.ecu = SimEcu(self.platform.mapping, faults=faults)
         self.now_ns = 1_000 * MS
         self.ecu.step(self.now_ns)

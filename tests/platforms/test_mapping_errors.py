@@ -8,7 +8,7 @@ from pathlib import Path
 import can
 import pytest
 
-from vigateway.bus import BusSender
+from vigateway.bus import ManagedBus
 from vigateway.errors import ConfigError
 from vigateway.platforms.base import PlatformStatus
 from vigateway.platforms.dbc import GenericDbcPlatform
@@ -216,7 +216,7 @@ def test_bad_frames_are_rejected_and_counted(tmp_path: Path) -> None:
     channel = f"bad-{uuid.uuid4().hex}"
     bus = can.Bus(interface="virtual", channel=channel)
     try:
-        platform = GenericDbcPlatform.from_files(BusSender(bus), write(tmp_path, GOOD))
+        platform = GenericDbcPlatform.from_files(ManagedBus(lambda: bus), write(tmp_path, GOOD))
         codec = platform.mapping.rx[0]
         good = codec.encode({"odometry.velocity_mps": 3.0}, enable=False, counter=0)
         assert (

@@ -123,6 +123,33 @@ def test_critical_blocks_resume_until_it_clears(sup: Supervisor) -> None:
     assert sup.critical == frozenset()
 
 
+def test_a_foreign_sender_is_critical_until_it_is_gone(sup: Supervisor) -> None:
+    sup.command(T0)
+    assert tick(sup, 10, foreign_sender=True) is Phase.STOPPING
+    assert sup.reason is StopReason.FOREIGN_SENDER
+    assert sup.critical == {StopReason.FOREIGN_SENDER}
+    sup.engage()
+    last = fresh(sup, 20, 5)
+    assert tick(sup, last, foreign_sender=True) is not Phase.ACTIVE
+    assert tick(sup, last) is Phase.ACTIVE
+
+
+def test_require_engage_overrides_the_setting() -> None:
+    sup = Supervisor(SupervisorConfig(resume_cycles=2, resume_requires_engage=False), T0)
+    sup.command(T0)
+    assert tick(sup, 10, bus_ok=False) is Phase.STOPPING
+    sup.engage()  # an engage before the recovery does not count
+    sup.require_engage()  # the bus came back: the vehicle was disengaged
+    last = fresh(sup, 20, 3)
+    assert tick(sup, last) is not Phase.ACTIVE
+    sup.engage()
+    assert tick(sup, last) is Phase.ACTIVE
+    # Once resumed, the next stop follows the setting again.
+    assert tick(sup, last + 300) is Phase.STOPPING
+    last = fresh(sup, last + 400, 3)
+    assert tick(sup, last) is Phase.ACTIVE
+
+
 def test_reports_seen_once_stay_seen(sup: Supervisor) -> None:
     sup.command(T0)
     tick(sup, 10, reports_seen=True)

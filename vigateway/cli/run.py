@@ -12,7 +12,7 @@ import can
 import msgspec
 
 from vigateway import log
-from vigateway.bus import BusSender, BusSettings, open_bus
+from vigateway.bus import BusSettings, ManagedBus, open_bus
 from vigateway.config import Config, load_config
 from vigateway.errors import ConfigError
 from vigateway.node.gateway import Gateway
@@ -64,11 +64,12 @@ async def run_gateway(
     Opens the bus, builds the platform and the gateway, and the simulated vehicle when the
     config asks for it.
     """
-    bus = open_bus(settings)
+    b = config.bus
+    bus = ManagedBus.open(settings, retries=b.send_retries, retry_ms=b.send_retry_ms)
     recorder = Recorder(record, settings.channel) if record else None
     sim_bus: can.BusABC | None = None
     try:
-        send: FrameSender = BusSender(bus)
+        send: FrameSender = bus
         if recorder is not None:
             send = recorder.sender(send)
         platform = build_platform(config, send, dbc)

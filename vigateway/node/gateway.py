@@ -4,10 +4,19 @@
 - **safety**: drops old and out-of-order commands, low-pass filters them if configured, makes
   them safe with :class:`~vigateway.safety.SafetyStateMachine` and publishes every report;
 - **can**: every ``cycle_time_ms``, on absolute monotonic deadlines, sends the latest safe
-  command (zero-order hold), or the safe stop, through the platform; receives through a
-  python-can Notifier on the running loop and feeds the reports to the safety state machine;
+  command (zero-order hold), or the safe stop, through the platform; receives on the running
+  loop (:class:`~vigateway.bus.BusReader`) and feeds the reports to the safety state machine;
+  when the interface goes away it keeps the cycle going (the stop frames are attempted) and
+  reopens the bus with a doubling backoff;
 - **watchdog**: the :class:`~vigateway.safety.supervisor.Supervisor` (stale commands, stale
   vehicle reports, bus failures), systemd notifications, status and the periodic summary.
+
+Bus faults: a send refused is retried within the cycle (:class:`~vigateway.bus.ManagedBus`);
+``bus.failed_cycles_critical`` failed cycles in a row, a receive failure, the interface gone,
+bus-off, error-passive or a storm of error frames (:mod:`vigateway.node.bushealth`) are
+critical (the safe stop). So is a frame with one of the gateway's own command ids that it did
+not send (another node commands the car). After the bus was reopened or recovered from bus-off
+the vehicle is disengaged and control returns only after an explicit engage.
 
 A crash of any task ends the group: the gateway makes a last attempt to send the platform's
 disengaged frames and the error propagates (the process exits non-zero). An orderly shutdown
@@ -32,7 +41,9 @@ import structlog
 
 from vigateway import wire
 from vigateway.auth import Verifier, load_key
+from vigateway.bus import BusReader, ManagedBus
 from vigateway.config import Config
+from vigateway.errors import BusError
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
@@ -46,6 +57,7 @@ from vigateway.messages import (
     VehicleControlCommand,
     VehicleStateCommand,
 )
+from vigateway.node.bushealth import BusHealth, BusHealthConfig
 from vigateway.node.ingest import LinkServer, Received
 from vigateway.node.sdnotify import SdNotify
 from vigateway.platforms.base import (
@@ -94,26 +106,13 @@ def _state_features(state: VehicleStateCommand) -> set[ViFeature]:
     return used
 
 
-class _Rx(can.Listener):
-    """Frames from the Notifier, in the loop thread."""
-
-    def __init__(self, gateway: Gateway) -> None:
-        self._gateway = gateway
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self._gateway.on_frame(msg)
-
-    def on_error(self, exc: Exception) -> None:
-        self._gateway.on_rx_error(exc)
-
-
 class Gateway:
     """The vehicle interface node. Build it, then ``await run(shutdown)``."""
 
     def __init__(  # noqa: PLR0913 (the last three are keyword-only options)
         self,
         config: Config,
-        bus: can.BusABC,
+        bus: ManagedBus,
         platform: PlatformInterface,
         *,
         notify: SdNotify | None = None,
@@ -158,7 +157,14 @@ class Gateway:
         self._newest_stamp_ns = -1
         self._clock_offset_ns = time.time_ns() - time.monotonic_ns()
         self._bus_ok = True
+        self._failed_cycles = 0
         self._rx_error: Exception | None = None
+        self._reader: BusReader | None = None
+        self._reopen_at_ns = 0
+        self._reopen_backoff_ns = 0
+        self._foreign_ns: int | None = None
+        b = config.bus
+        self.bus_health = BusHealth(BusHealthConfig(b.error_passive_limit_ms, b.error_frames_per_s))
         self._sent_motion = Motion()
         self._seen: dict[str, int] = {}
         self._ready = False
@@ -403,7 +409,7 @@ class Gateway:
 
     async def _can(self) -> None:
         loop = asyncio.get_running_loop()
-        notifier = can.Notifier(self.bus, [_Rx(self)], loop=loop)
+        self._start_reader(loop)
         period_s = self.config.node.cycle_time_ms / 1000
         state_every = self._state_every()
         try:
@@ -413,6 +419,8 @@ class Gateway:
             while not self._done.is_set():
                 sent_at = loop.time()
                 self.tx_cycle(state=cycle % state_every == 0)
+                if self.bus.gone:
+                    self._try_reopen(loop)
                 cycle += 1
                 deadline += period_s
                 now = loop.time()
@@ -437,7 +445,61 @@ class Gateway:
                 if len(self.tx_lateness_ns) < 100_000:
                     self.tx_lateness_ns.append(round(lateness * 1e9))
         finally:
-            notifier.stop()
+            self._stop_reader(join=True)
+
+    def _start_reader(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._rx_error = None
+        self._reader = BusReader(self.bus.bus, loop, self.on_frame, self.on_rx_error)
+        self._reader.start()
+
+    def _stop_reader(self, *, join: bool = False) -> None:
+        if self._reader is not None:
+            self._reader.stop(join=join)
+            self._reader = None
+
+    def _try_reopen(self, loop: asyncio.AbstractEventLoop) -> None:
+        """The interface went away: reopen it, with a doubling backoff.
+
+        The first attempt after ``reopen_backoff_ms``, then doubling up to
+        ``reopen_backoff_max_ms``. The TX cycle goes on meanwhile.
+        """
+        now_ns = self.clock()
+        b = self.config.bus
+        if self._reopen_backoff_ns == 0:
+            self._reopen_backoff_ns = round(b.reopen_backoff_ms * _NS_PER_MS)
+            self._reopen_at_ns = now_ns + self._reopen_backoff_ns
+            self.log.error("bus_gone", channel=str(self.bus.bus.channel_info), error=self._why())
+            return
+        if now_ns < self._reopen_at_ns:
+            return
+        self._stop_reader()
+        try:
+            self.bus.reopen()
+        except BusError as err:
+            self.counts["bus_reopen_failed"] += 1
+            limit_ns = round(b.reopen_backoff_max_ms * _NS_PER_MS)
+            self._reopen_backoff_ns = min(2 * self._reopen_backoff_ns, limit_ns)
+            self._reopen_at_ns = now_ns + self._reopen_backoff_ns
+            self.log.warning(
+                "bus_reopen_failed", error=str(err), retry_in_ms=self._reopen_backoff_ns / 1e6
+            )
+            return
+        self._reopen_backoff_ns = 0
+        self._failed_cycles = 0
+        self._bus_ok = True
+        self._start_reader(loop)
+        self._recovered("bus_reopened")
+
+    def _why(self) -> str | None:
+        return str(self._rx_error) if self._rx_error is not None else None
+
+    def _recovered(self, event: str) -> None:
+        """The bus is back: the vehicle may have dropped out of by-wire, so disengage."""
+        self.counts[event] += 1
+        self.platform.handle_mode_change_request(Mode.MANUAL)
+        self.supervisor.require_engage()
+        self.log.warning(event, action="disengaged: control returns after an engage")
+        self.publish_status()
 
     async def _wait_for_cycle(self, deadline: float, earliest_prompt: float) -> bool:
         """Sleep until ``deadline``; return True early when a fresh command should go out now.
@@ -493,14 +555,18 @@ class Gateway:
         status = self.platform.send_control_command(control)
         if state:
             self.platform.send_state_command(state_cmd)
-        self._bus_ok = status is not PlatformStatus.BUS_ERROR
+        failed = status is PlatformStatus.BUS_ERROR
+        self._failed_cycles = self._failed_cycles + 1 if failed else 0
+        self._bus_ok = self._failed_cycles < self.config.bus.failed_cycles_critical
         self.counts[f"tx_{status}"] += 1
         self._sent_motion = _motion(control, self.sm.odometry.velocity_mps)
         if self._pending_arrival_ns is not None:
             if len(self.latencies_ns) < 100_000:
                 self.latencies_ns.append(self.clock() - self._pending_arrival_ns)
             self._pending_arrival_ns = None
-        if self.notify.watchdog_interval_s is not None and self._healthy():
+        # The TX cycle runs: that is what the systemd watchdog watches (a critical fault is the
+        # gateway's own to handle, with the safe stop and the bus reopen).
+        if self.notify.watchdog_interval_s is not None:
             last = self._seen.get("watchdog_ping", 0)
             if now_ns - last >= self.notify.watchdog_interval_s * 1e9:
                 self._seen["watchdog_ping"] = now_ns
@@ -542,14 +608,33 @@ class Gateway:
         if self.recorder is not None:
             self.recorder.on_message_received(frame)
         self.counts["rx_frames"] += 1
-        self.platform.update(frame, now_ns)
+        if frame.is_error_frame:
+            health = self.bus_health
+            recoveries = health.recoveries
+            health.on_error_frame(frame.arbitration_id, bytes(frame.data), now_ns)
+            if health.recoveries > recoveries:
+                self._recovered("bus_off_recovered")
+            return
+        status = self.platform.update(frame, now_ns)
+        if status is PlatformStatus.FOREIGN:
+            if not self._foreign(now_ns):
+                self.log.error(
+                    "foreign_sender", id=f"0x{frame.arbitration_id:X}", action="safe stop"
+                )
+            self._foreign_ns = now_ns
         self._take_reports()
 
+    def _foreign(self, now_ns: int) -> bool:
+        """Another node sent one of our command ids within ``foreign_sender_hold_ms``."""
+        last = self._foreign_ns
+        hold_ns = self.config.watchdog.foreign_sender_hold_ms * _NS_PER_MS
+        return last is not None and now_ns - last <= hold_ns
+
     def on_rx_error(self, exc: Exception) -> None:
-        """The bus failed while receiving."""
+        """The bus failed while receiving: the reader ended, the bus must be reopened."""
         self._rx_error = exc
-        self._bus_ok = False
         self.counts["rx_error"] += 1
+        self.bus.mark_gone()
 
     def _take_reports(self) -> None:
         p = self.platform
@@ -586,7 +671,8 @@ class Gateway:
             self._sent_motion,
             stale_reports=bool(stale),
             reports_seen=self.platform.odometry is not None,
-            bus_ok=self._bus_ok and self._rx_error is None,
+            bus_ok=self._bus_ok and not self.bus.gone and self.bus_health.critical(now_ns) is None,
+            foreign_sender=self._foreign(now_ns),
         )
         if phase is not self.phase:
             level = self.log.warning if phase in (Phase.STOPPING, Phase.HOLDING) else self.log.info
@@ -604,9 +690,6 @@ class Gateway:
             self.publish_status()
             self.notify.status(self.status_line())
         return phase
-
-    def _healthy(self) -> bool:
-        return self._bus_ok and self._rx_error is None and not self.supervisor.critical
 
     async def _watchdog(self, shutdown: asyncio.Event) -> None:
         # A second line besides the TX cycle's own tick and the timer at each command's expiry,
@@ -650,6 +733,7 @@ class Gateway:
 
     def status(self) -> dict[str, object]:
         """What the gateway is doing, for the link and the logs."""
+        now_ns = self.clock()
         return {
             "type": "status",
             "phase": str(self.supervisor.phase),
@@ -658,9 +742,23 @@ class Gateway:
             "engaged": self.platform.engaged,
             "control_command": self.kind,
             "features": sorted(str(f) for f in self.features),
-            "stale_reports": list(self.platform.stale_reports(self.clock())),
-            "counters": {**self.counts, **self.link.counts, **self.platform.counters},
+            "stale_reports": list(self.platform.stale_reports(now_ns)),
+            "bus": self._bus_state(now_ns),
+            "counters": {
+                **self.counts,
+                **self.link.counts,
+                **self.platform.counters,
+                **self.bus.counts,
+                **self.bus_health.counts,
+            },
         }
+
+    def _bus_state(self, now_ns: int) -> str:
+        if self.bus.gone:
+            return "gone"
+        if self._failed_cycles:
+            return "send_failing"
+        return self.bus_health.state(now_ns)
 
     def status_line(self) -> str:
         """A short line for systemd."""

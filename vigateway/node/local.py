@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import can
 import msgspec
 
-from vigateway.bus import BusSender
+from vigateway.bus import ManagedBus
 from vigateway.client import GatewayClient
 from vigateway.config import Config
 from vigateway.node.gateway import Gateway
@@ -25,6 +25,10 @@ from vigateway.platforms.base import FrameSender
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform
 from vigateway.sim.ecu import SimEcu, serve
+
+
+def _virtual(channel: str) -> can.BusABC:
+    return can.Bus(interface="virtual", channel=channel)
 
 
 @dataclass
@@ -47,14 +51,22 @@ async def local_system(
     *,
     recorder: Recorder | None = None,
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
+    open_bus: Callable[[str], can.BusABC] = _virtual,
 ) -> AsyncIterator[LocalSystem]:
-    """Start everything; on exit, stop the gateway in order, then the vehicle."""
+    """Start everything; on exit, stop the gateway in order, then the vehicle.
+
+    ``open_bus`` opens the gateway's bus on a virtual channel (and again when the gateway
+    reopens it); the vehicle has a plain virtual bus of its own on the channel.
+    """
     channel = f"vigateway-{uuid.uuid4().hex[:12]}"
     link = msgspec.structs.replace(config.link, udp_port=0)
     config = dataclasses.replace(config, link=link)
-    bus = can.Bus(interface="virtual", channel=channel)
-    vehicle_bus = can.Bus(interface="virtual", channel=channel)
-    send: FrameSender = BusSender(bus)
+    b = config.bus
+    bus = ManagedBus(
+        lambda: open_bus(channel), retries=b.send_retries, retry_delay_s=b.send_retry_ms / 1000
+    )
+    vehicle_bus = _virtual(channel)
+    send: FrameSender = bus
     if recorder is not None:
         send = recorder.sender(send)
     if wrap_send is not None:

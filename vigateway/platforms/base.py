@@ -58,6 +58,8 @@ class PlatformStatus(StrEnum):
     """This platform has no way to carry that command (or that frame is not ours)."""
     INVALID = "invalid"
     """The command or frame was refused: out of range, failed its integrity checks, ..."""
+    FOREIGN = "foreign"
+    """A received frame with one of our own command ids: another node sends them."""
 
 
 class ViFeature(StrEnum):

@@ -50,6 +50,7 @@ from vigateway.platforms.base import (
 from vigateway.platforms.integrity import CounterCheck, RollingCounter
 from vigateway.platforms.mapping import (
     ENUMS,
+    DecodedFrame,
     EncodeMismatchError,
     MessageCodec,
     VehicleMapping,
@@ -110,6 +111,25 @@ class _Rx:
     counter: CounterCheck | None
     last_ok_ns: int | None = None
     rejections: int = 0
+    window_start_ns: int | None = None
+    window_frames: int = 0
+
+    def too_fast(self, now_ns: int) -> bool:
+        """Count a good frame; True when a window of 10 cycles held more than 15 of them.
+
+        A window, not the gap between two frames: a stalled receiver sees frames late and close
+        together, but no more of them; a second sender doubles the count.
+        """
+        start = self.window_start_ns
+        if start is None:
+            self.window_start_ns, self.window_frames = now_ns, 1
+            return False
+        self.window_frames += 1
+        if now_ns - start < 10 * self.codec.cycle_ms * _NS_PER_MS:
+            return False
+        frames = self.window_frames
+        self.window_start_ns, self.window_frames = now_ns, 0
+        return frames > 15
 
 
 class DbcPlatform(PlatformInterface):
@@ -341,26 +361,40 @@ class DbcPlatform(PlatformInterface):
         key = (frame.arbitration_id, frame.is_extended_id)
         rx = self._rx.get(key)
         if rx is None:
-            self._counts["own_id_seen" if key in self._allowlist else "unknown_id"] += 1
+            if key in self._allowlist:
+                self._counts["foreign_tx_id"] += 1
+                return PlatformStatus.FOREIGN
+            self._counts["unknown_id"] += 1
             return PlatformStatus.UNSUPPORTED
-        if frame.is_remote_frame or len(frame.data) != rx.codec.length:
-            return self._reject(rx, "wrong_length")
-        decoded = rx.codec.decode(bytes(frame.data))
-        if not decoded.checksum_ok:
-            return self._reject(rx, "bad_checksum")
-        counter = decoded.counter
-        if rx.counter is not None and counter is not None and not rx.counter.check(counter):
-            return self._reject(rx, "bad_counter")
+        decoded = self._check(rx, frame)
+        if decoded is None:
+            return PlatformStatus.INVALID
         rx.rejections = 0
+        if rx.too_fast(now_ns):
+            self._counts[f"rate_high_{rx.codec.name}"] += 1  # a second sender, or a faulty ECU
         rx.last_ok_ns = now_ns
         self._fields.update(decoded.values)
         self._publish(rx.codec, decoded.values, now_ns)
         return PlatformStatus.OK
 
-    def _reject(self, rx: _Rx, reason: str) -> PlatformStatus:
+    def _check(self, rx: _Rx, frame: can.Message) -> DecodedFrame | None:
+        """The decoded frame, or None (counted) when its length, checksum or counter is wrong."""
+        if frame.is_remote_frame or len(frame.data) != rx.codec.length:
+            self._reject(rx, "wrong_length")
+            return None
+        decoded = rx.codec.decode(bytes(frame.data))
+        if not decoded.checksum_ok:
+            self._reject(rx, "bad_checksum")
+            return None
+        counter = decoded.counter
+        if rx.counter is not None and counter is not None and not rx.counter.check(counter):
+            self._reject(rx, "bad_counter")
+            return None
+        return decoded
+
+    def _reject(self, rx: _Rx, reason: str) -> None:
         self._counts[reason] += 1
         rx.rejections += 1
-        return PlatformStatus.INVALID
 
     def _publish(self, codec: MessageCodec, values: dict[str, float], now_ns: int) -> None:
         f = self._fields

@@ -4,15 +4,18 @@ Phases::
 
     WAITING --first fresh command--> ACTIVE
     ACTIVE --no command for command_timeout_ms--------------> STOPPING (stale_commands)
-    any    --vehicle reports stale / bus send failed--------> STOPPING (critical)
+    any    --vehicle reports stale / bus failing------------> STOPPING (critical)
+    any    --another node sends our command ids-------------> STOPPING (critical)
     any    --stop() (shutdown, a violation)-----------------> STOPPING
     STOPPING --profile reached standstill-------------------> HOLDING (brake hold, hazards)
     STOPPING/HOLDING --resume rule--------------------------> ACTIVE
 
 Resume rule: the condition that caused the stop is gone (a critical one: reports fresh again, the
-bus sending again), the stack has sent ``resume_cycles`` commands in a row with no gap longer
-than ``command_timeout_ms``, and, when ``resume_requires_engage`` (the default), the stack has
-asked to engage (mode AUTONOMOUS) after the stop began. A shutdown stop never resumes.
+bus sending again, no foreign sender), the stack has sent ``resume_cycles`` commands in a row
+with no gap longer than ``command_timeout_ms``, and, when ``resume_requires_engage`` (the
+default), the stack has asked to engage (mode AUTONOMOUS) after the stop began. After
+:meth:`Supervisor.require_engage` (the bus was reopened or recovered from bus-off: the vehicle
+was disengaged) the engage is required whatever the setting. A shutdown stop never resumes.
 
 Vehicle reports are not stale before the first of them arrived, until ``startup_timeout_ms``
 after the start. Pure: time comes in as ``now_ns``; the stop itself is
@@ -44,11 +47,13 @@ class StopReason(StrEnum):
     STALE_COMMANDS = "stale_commands"
     STALE_VEHICLE = "stale_vehicle_reports"
     BUS_ERROR = "bus_error"
+    FOREIGN_SENDER = "foreign_sender"
+    """Frames with the gateway's own command ids that it did not send (a second sender)."""
     VIOLATION = "safety_violation"
     SHUTDOWN = "shutdown"
 
 
-CRITICAL = frozenset({StopReason.STALE_VEHICLE, StopReason.BUS_ERROR})
+CRITICAL = frozenset({StopReason.STALE_VEHICLE, StopReason.BUS_ERROR, StopReason.FOREIGN_SENDER})
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,6 +98,7 @@ class Supervisor:
         self._last_command_ns: int | None = None
         self._fresh = 0
         self._engaged_since_stop = False
+        self._must_engage = False
         self._reports_seen = False
         self._conditions: set[StopReason] = set()
         self.transitions = 0
@@ -117,6 +123,11 @@ class Supervisor:
         if self.phase in (Phase.STOPPING, Phase.HOLDING):
             self._engaged_since_stop = True
 
+    def require_engage(self) -> None:
+        """The vehicle was disengaged behind the stack's back: resume only after an engage."""
+        self._must_engage = True
+        self._engaged_since_stop = False
+
     def stop(self, reason: StopReason, now_ns: int, motion: Motion) -> None:
         """Start a safe stop (a stop already under way goes on, with the newer reason)."""
         if self.phase not in (Phase.STOPPING, Phase.HOLDING):
@@ -133,7 +144,7 @@ class Supervisor:
         if self.reason is not StopReason.SHUTDOWN:
             self.reason = reason
 
-    def tick(
+    def tick(  # noqa: PLR0913 (the state of things, by keyword)
         self,
         now_ns: int,
         motion: Motion,
@@ -141,6 +152,7 @@ class Supervisor:
         stale_reports: bool,
         reports_seen: bool,
         bus_ok: bool,
+        foreign_sender: bool = False,
     ) -> Phase:
         """Take the state of things at ``now_ns``; return the phase to act on."""
         self._reports_seen = self._reports_seen or reports_seen
@@ -150,6 +162,8 @@ class Supervisor:
             self._conditions.add(StopReason.STALE_VEHICLE)
         if not bus_ok:
             self._conditions.add(StopReason.BUS_ERROR)
+        if foreign_sender:
+            self._conditions.add(StopReason.FOREIGN_SENDER)
         for condition in sorted(self._conditions):
             self.stop(condition, now_ns, motion)
         if self.phase is Phase.ACTIVE:
@@ -161,6 +175,7 @@ class Supervisor:
         if self.phase in (Phase.STOPPING, Phase.HOLDING) and self._may_resume(now_ns):
             self.stop_plan = None
             self.reason = None
+            self._must_engage = False
             self._set(Phase.ACTIVE)
         return self.phase
 
@@ -172,7 +187,8 @@ class Supervisor:
             return False
         if self._fresh < self.config.resume_cycles:
             return False
-        return self._engaged_since_stop or not self.config.resume_requires_engage
+        engage_needed = self.config.resume_requires_engage or self._must_engage
+        return self._engaged_since_stop or not engage_needed
 
     def stop_command(self, now_ns: int) -> StopCommand:
         """The stop profile's command at ``now_ns`` (only while stopping or holding)."""
