@@ -16,6 +16,8 @@ from vigateway.platforms.mapping import load_mapping
 
 from .rig import ROOT
 
+MS = 1_000_000
+
 DBC = (ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc").as_posix()
 
 GOOD = f'''
@@ -244,5 +246,37 @@ def test_bad_frames_are_rejected_and_counted(tmp_path: Path) -> None:
         error = can.Message(arbitration_id=0x200, is_extended_id=False, is_error_frame=True)
         assert platform.update(error, 6) is PlatformStatus.UNSUPPORTED
         assert platform.counters["error_frame"] == 1
+    finally:
+        bus.shutdown()
+
+
+def test_our_command_ids_from_another_node_and_reports_too_fast_are_counted(
+    tmp_path: Path,
+) -> None:
+    channel = f"rate-{uuid.uuid4().hex}"
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        platform = GenericDbcPlatform.from_files(ManagedBus(lambda: bus), write(tmp_path, GOOD))
+        ours = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))
+        assert platform.update(ours, 0) is PlatformStatus.FOREIGN
+        assert platform.counters == {"foreign_tx_id": 1}
+        codec = platform.mapping.rx[0]
+        cycle_ns = 20 * MS
+
+        def feed(times_ns: list[int], counter: int) -> int:
+            for t in times_ns:
+                data = codec.encode({"odometry.velocity_mps": 1.0}, enable=False, counter=counter)
+                counter = (counter + 1) % 16
+                frame = can.Message(arbitration_id=0x200, is_extended_id=False, data=data)
+                assert platform.update(frame, t) is PlatformStatus.OK
+            return counter
+
+        # At the cycle rate, but seen in pairs (a receiver that stalls every other cycle):
+        # never too fast.
+        counter = feed([(i // 2) * 2 * cycle_ns for i in range(40)], 0)
+        assert "rate_high_VEH_Odometry" not in platform.counters
+        # Twice the cycle rate (a second sender): counted once per window of ten cycles.
+        feed([40 * cycle_ns + i * cycle_ns // 2 for i in range(80)], counter)
+        assert platform.counters["rate_high_VEH_Odometry"] >= 3
     finally:
         bus.shutdown()
