@@ -153,6 +153,8 @@ class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """0 picks a free port."""
     unix_path: str | None = None
     """Also listen on this Unix datagram socket (mode 0660)."""
+    unix_allowed_uids: list[Annotated[int, msgspec.Meta(ge=0)]] | None = None
+    """Set: only these users may send on the Unix socket (the kernel's SCM_CREDENTIALS)."""
     max_datagram_bytes: Annotated[int, _range(64, 65507)] = 4096
     max_rate_hz: Annotated[float, _range(1, 100_000)] = 1000
     """Per sender; datagrams beyond it are rejected."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import math
+import os
 import socket
 import stat
 import time
@@ -254,6 +255,32 @@ async def test_the_unix_socket_link(tmp_path: Path) -> None:
             sock.sendto(command, str(path))
             await rig.until(lambda: rig.gateway.link.counts["accepted"] > before, timeout=2)
     assert not path.exists()  # removed when the gateway stops
+
+
+@pytest.mark.parametrize("allowed", [True, False])
+async def test_the_unix_socket_takes_only_allowed_users(tmp_path: Path, allowed: bool) -> None:
+    path = tmp_path / "link.sock"
+    uids = [os.getuid()] if allowed else [os.getuid() + 1]
+    async with running(link={"unix_path": str(path), "unix_allowed_uids": uids}) as rig:
+        with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as sock:
+            sock.bind(str(tmp_path / "client.sock"))
+            sock.setblocking(False)
+            loop = asyncio.get_running_loop()
+            sock.sendto(wire.encode_command(drive()), str(path))
+            sock.sendto(b"{" + b" " * 5000, str(path))  # oversize, whoever sends it
+            if allowed:
+                await rig.until(lambda: rig.gateway.link.counts["accepted"] == 1, timeout=2)
+                reply = msgspec.json.decode(await asyncio.wait_for(loop.sock_recv(sock, 4096), 2))
+                assert reply["code"] == "oversize"
+            else:
+                for _ in range(2):
+                    reply = msgspec.json.decode(
+                        await asyncio.wait_for(loop.sock_recv(sock, 4096), 2)
+                    )
+                    assert reply["code"] == "peer_not_allowed"
+                    assert reply["reason"] == f"uid {os.getuid()}"
+                assert rig.gateway.link.counts["accepted"] == 0
+                assert rig.gateway.link.counts["rejected_peer_not_allowed"] == 2
 
 
 async def test_raise_mode_rejects_and_keeps_the_last_safe_command() -> None:

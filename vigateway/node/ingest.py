@@ -1,6 +1,8 @@
 """The command link: UDP on loopback and a Unix datagram socket, one message per datagram.
 
-Every datagram is checked before anything else happens: too big (dropped before parsing), too
+Every datagram is checked before anything else happens: from a user not allowed on the Unix
+socket (``unix_allowed_uids``: the sender's uid as the kernel attests it, ``SCM_CREDENTIALS``,
+since ``SO_PEERCRED`` only serves connected sockets), too big (dropped before parsing), too
 fast for its sender, not a message (see :mod:`vigateway.wire`), or the queue to the safety task
 full: each gets an ``error`` reply with a code and a reason, is counted, and changes nothing.
 Accepted messages go to the safety task through a bounded queue. Any datagram from an address
@@ -13,11 +15,12 @@ import asyncio
 import contextlib
 import os
 import socket
+import struct
 import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Protocol, cast
 
 from vigateway import wire
 from vigateway.auth import HEADER_BYTES, AuthError, Verifier, is_signed
@@ -25,6 +28,19 @@ from vigateway.config import LinkSection
 from vigateway.errors import LinkError
 
 Address = Any  # (host, port) for UDP, a path for a Unix socket
+_UCRED = struct.Struct("iII")  # struct ucred: pid, uid, gid
+
+
+class Transport(Protocol):
+    """Where replies go out: a datagram transport, or the Unix endpoint."""
+
+    def sendto(self, data: bytes, addr: Address = None, /) -> None:
+        """Send one datagram."""
+        ...  # pragma: no cover - a protocol
+
+    def close(self) -> None:
+        """Close it."""
+        ...  # pragma: no cover - a protocol
 
 
 @dataclass(slots=True)
@@ -35,7 +51,7 @@ class Received:
     addr: Address
     json: bool
     arrived_ns: int
-    transport: asyncio.DatagramTransport
+    transport: Transport
 
 
 @dataclass(slots=True)
@@ -44,7 +60,7 @@ class _Sender:
     last_ns: int
     subscribed_until_ns: int = 0
     json: bool = True
-    transport: asyncio.DatagramTransport | None = None
+    transport: Transport | None = None
 
 
 @dataclass
@@ -55,7 +71,7 @@ class LinkServer:
     queue: asyncio.Queue[Received | None]
     counts: Counter[str] = field(default_factory=Counter)
     _senders: dict[Address, _Sender] = field(default_factory=dict)
-    _transports: list[asyncio.DatagramTransport] = field(default_factory=list)
+    _transports: list[Transport] = field(default_factory=list)
     udp_address: tuple[str, int] | None = None
     verifier: Verifier | None = None
     """Set: only signed datagrams are accepted (see :mod:`vigateway.auth`)."""
@@ -81,12 +97,12 @@ class LinkServer:
             try:
                 sock.bind(str(path))
                 os.chmod(path, 0o660)
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_PASSCRED, 1)
             except OSError as err:
                 sock.close()
                 msg = f"cannot listen on unix socket {path}: {err.strerror or err}"
                 raise LinkError(msg) from err
-            transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=sock)
-            self._transports.append(transport)
+            self._transports.append(_UnixEndpoint(sock, self, loop))
 
     def close(self) -> None:
         """Close every endpoint."""
@@ -98,16 +114,20 @@ class LinkServer:
 
     # --- inbound -------------------------------------------------------------------------------
 
-    def received(self, data: bytes, addr: Address, transport: asyncio.DatagramTransport) -> None:
-        """Check one datagram and queue it, or answer with an error."""
+    def received(
+        self, data: bytes, addr: Address, transport: Transport, uid: int | None = None
+    ) -> None:
+        """Check one datagram and queue it, or answer with an error.
+
+        ``uid``: the sender's user, for datagrams on the Unix socket.
+        """
         now_ns = time.monotonic_ns()
         self.counts["datagrams"] += 1
         json = wire.is_json(data[HEADER_BYTES:] if is_signed(data) else data)
-        sender = self._sender(addr, now_ns, json, transport)
-        if len(data) > self.settings.max_datagram_bytes:
-            return self.reject(addr, transport, json, "oversize", f"{len(data)} bytes")
-        if not self._take_token(sender, now_ns):
-            return self.reject(addr, transport, json, "rate_limited", "too many datagrams")
+        refused = self._refusal(data, addr, transport=transport, uid=uid, now_ns=now_ns, json=json)
+        if refused is not None:
+            return self.reject(addr, transport, json, *refused)
+        sender = self._senders[addr]
         try:
             if self.verifier is not None:
                 data = self.verifier.verify(data, addr)
@@ -126,9 +146,28 @@ class LinkServer:
         self.counts["accepted"] += 1
         return None
 
-    def _sender(
-        self, addr: Address, now_ns: int, json: bool, transport: asyncio.DatagramTransport
-    ) -> _Sender:
+    def _refusal(  # noqa: PLR0913 (one datagram and where it came from)
+        self,
+        data: bytes,
+        addr: Address,
+        *,
+        transport: Transport,
+        uid: int | None,
+        now_ns: int,
+        json: bool,
+    ) -> tuple[str, str] | None:
+        """Why a datagram is refused before it is parsed (code, reason), or None."""
+        allowed = self.settings.unix_allowed_uids
+        if isinstance(transport, _UnixEndpoint) and allowed is not None and uid not in allowed:
+            return "peer_not_allowed", f"uid {uid}"
+        sender = self._sender(addr, now_ns, json, transport)
+        if len(data) > self.settings.max_datagram_bytes:
+            return "oversize", f"{len(data)} bytes"
+        if not self._take_token(sender, now_ns):
+            return "rate_limited", "too many datagrams"
+        return None
+
+    def _sender(self, addr: Address, now_ns: int, json: bool, transport: Transport) -> _Sender:
         sender = self._senders.get(addr)
         if sender is None:
             sender = _Sender(tokens=self._burst(), last_ns=now_ns)
@@ -155,7 +194,7 @@ class LinkServer:
     def reject(
         self,
         addr: Address,
-        transport: asyncio.DatagramTransport,
+        transport: Transport,
         json: bool,
         code: str,
         reason: str,
@@ -169,7 +208,7 @@ class LinkServer:
     def send(
         self,
         addr: Address,
-        transport: asyncio.DatagramTransport,
+        transport: Transport,
         obj: dict[str, object],
         *,
         json: bool = True,
@@ -204,11 +243,11 @@ class LinkServer:
 class _Protocol(asyncio.DatagramProtocol):
     def __init__(self, server: LinkServer) -> None:
         self._server = server
-        self._transport: asyncio.DatagramTransport | None = None
+        self._transport: Transport | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         # A datagram endpoint's transport (the selector one is not a DatagramTransport subclass).
-        self._transport = cast("asyncio.DatagramTransport", transport)
+        self._transport = cast("Transport", transport)
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         assert self._transport is not None  # noqa: S101 (connection_made came first)
@@ -218,3 +257,49 @@ class _Protocol(asyncio.DatagramProtocol):
         # An ICMP "port unreachable" for a reply to a client that went away.
         self._server.counts["send_failed"] += 1
         del exc
+
+
+class _UnixEndpoint:
+    """The Unix datagram socket on the loop, read with ``recvmsg`` for the sender's credentials.
+
+    asyncio's datagram endpoint reads with ``recvfrom``, which drops them.
+    """
+
+    def __init__(
+        self, sock: socket.socket, server: LinkServer, loop: asyncio.AbstractEventLoop
+    ) -> None:
+        sock.setblocking(False)  # noqa: FBT003 (the socket API)
+        self._sock = sock
+        self._server = server
+        self._loop = loop
+        self._ancillary = socket.CMSG_SPACE(_UCRED.size)
+        loop.add_reader(sock.fileno(), self._readable)
+
+    def _readable(self) -> None:
+        size = self._server.settings.max_datagram_bytes + 1  # one more: oversize is seen
+        for _ in range(64):
+            try:
+                data, ancdata, _flags, addr = self._sock.recvmsg(size, self._ancillary)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self._server.counts["receive_failed"] += 1
+                return
+            uid = None
+            for level, kind, payload in ancdata:
+                if level == socket.SOL_SOCKET and kind == socket.SCM_CREDENTIALS:
+                    _pid, uid, _gid = _UCRED.unpack(payload[: _UCRED.size])
+            self._server.received(data, addr or None, self, uid)
+
+    def sendto(self, data: bytes, addr: Address = None, /) -> None:
+        """Reply to a bound client (a full socket buffer drops the reply, counted)."""
+        try:
+            self._sock.sendto(data, addr)
+        except BlockingIOError:
+            self._server.counts["send_failed"] += 1
+
+    def close(self) -> None:
+        """Stop reading and close the socket."""
+        if self._sock.fileno() >= 0:
+            self._loop.remove_reader(self._sock.fileno())
+            self._sock.close()
