@@ -28,7 +28,10 @@ from vigateway.messages import (
 from vigateway.node.gateway import Gateway
 from vigateway.node.local import local_system
 from vigateway.platforms.base import FrameSender
+from vigateway.platforms.dbc import DbcPlatform
 from vigateway.sim.ecu import SimEcu
+
+from .monitor import SafetyMonitor
 
 BASE = """
 [platform]
@@ -60,6 +63,7 @@ class Rig:
     task: asyncio.Task[None]
     channel: str
     """The virtual bus channel: another bus on it is another node."""
+    monitor: SafetyMonitor
 
     async def stream(
         self, seconds: float, make: Callable[[], object] = drive, rate_hz: float = 50
@@ -116,7 +120,18 @@ async def running(
             section = msgspec.structs.replace(current, **changes)
         config = dataclasses.replace(config, **{name: section})
     extra = {"open_bus": open_bus} if open_bus is not None else {}
-    async with local_system(config, wrap_send=wrap_send, **extra) as system:
-        yield Rig(
-            system.gateway, system.ecu, system.client, system.shutdown, system.task, system.channel
-        )
+    monitor: SafetyMonitor | None = None
+    try:
+        async with local_system(config, wrap_send=wrap_send, **extra) as system:
+            g = system.gateway
+            assert isinstance(g.platform, DbcPlatform)
+            monitor = SafetyMonitor(system.channel, g.config, g.platform.mapping.dbc_path)
+            yield Rig(
+                g, system.ecu, system.client, system.shutdown, system.task, system.channel, monitor
+            )
+    finally:
+        if monitor is not None:
+            monitor.close()
+    # Reached when the test passed: the frames it caused must have been safe, too.
+    assert monitor is not None
+    monitor.assert_clean()

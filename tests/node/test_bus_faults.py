@@ -186,6 +186,7 @@ async def test_a_second_sender_of_our_command_ids_is_critical() -> None:
         control_id = g.platform.mapping.tx[0].frame_id  # type: ignore[attr-defined]
         try:
             async with rig.streaming():
+                rig.monitor.forgiven.add(bytes(8))  # the second sender's frame, not ours
                 node.send(
                     can.Message(arbitration_id=control_id, is_extended_id=False, data=bytes(8))
                 )

@@ -1,0 +1,137 @@
+"""An independent safety monitor: a listener on the bus that checks every frame the gateway sends.
+
+It shares nothing with the gateway's encoder: the frames are decoded with cantools from the DBC
+file, the checksum is recomputed bit by bit, and the rules are restated from the limits:
+
+- every value finite and within the safety limits (to half a step of the signal's scale);
+- CRC-8 SAE J1850 right, the rolling counter one more than the last frame of the same id;
+- disengaged frames (enable 0) never ask for throttle or acceleration;
+- no gear other than the current one (or none) requested above the gear-shift speed;
+- wipers running (or asked to run) never go with headlights off.
+
+The vehicle's speed, gear, wipers and lamps come from its reports on the same bus. The harness
+attaches it to every end-to-end and fault test and fails a test that passes with a violation.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import Counter
+from pathlib import Path
+
+import can
+import cantools
+
+from tests.platforms.test_reference_golden import crc8_j1850_bitwise
+from vigateway.config import Config
+from vigateway.messages import Gear, Headlight, Wiper
+
+_LIMITS = {
+    "AccelCmd": "accel_limits",
+    "SteerAngleCmd": "front_wheel_limits",
+    "SteerRateCmd": "steer_rate_limits",
+    "SpeedCmd": "speed_limits",
+    "ThrottleCmd": "raw_throttle_limits",
+    "BrakeCmd": "raw_brake_limits",
+    "SteerCmd": "raw_steer_limits",
+}
+_RUNNING = (Wiper.LOW, Wiper.HIGH)
+_LIT = (Headlight.ON, Headlight.HIGH)
+
+
+class SafetyMonitor(can.Listener):
+    """Watches the reference protocol on a virtual bus channel."""
+
+    def __init__(self, channel: str, config: Config, dbc: Path) -> None:
+        self.db = cantools.database.load_file(str(dbc))
+        self.sm = config.safety.state_machine
+        self.violations: list[str] = []
+        self.frames: Counter[str] = Counter()
+        self.forgiven: set[bytes] = set()
+        """Frames another node sent on purpose (a test of a second sender)."""
+        self._lock = threading.Lock()
+        self._counters: dict[int, int] = {}
+        self._velocity = 0.0
+        self._gear = Gear.PARK
+        self._wiper = Wiper.OFF
+        self._headlight = Headlight.OFF
+        self._bus = can.Bus(interface="virtual", channel=channel)
+        self._notifier = can.Notifier(self._bus, [self])
+
+    def close(self) -> None:
+        """Stop listening (not ``stop``: the Notifier calls that of its listeners)."""
+        self._notifier.stop()
+        self._bus.shutdown()
+
+    def assert_clean(self) -> None:
+        """No violation, and the gateway was seen sending."""
+        with self._lock:
+            assert self.violations == [], self.violations[:10]
+            assert sum(n for name, n in self.frames.items() if name.startswith("VGW_")) > 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame or bytes(msg.data) in self.forgiven:
+            return
+        try:
+            message = self.db.get_message_by_frame_id(msg.arbitration_id)
+        except KeyError:
+            return
+        with self._lock:
+            self.frames[message.name] += 1
+            values = message.decode(bytes(msg.data), decode_choices=False)
+            if message.name.startswith("VEH_"):
+                self._report(message.name, values)
+            else:
+                self._check(message, bytes(msg.data), values)
+
+    def _report(self, name: str, values: dict[str, object]) -> None:
+        if name == "VEH_Odometry":
+            self._velocity = float(values["VelocityMps"])
+        elif name == "VEH_StateReport":
+            self._gear = Gear(int(values["Gear"]))
+            self._wiper = Wiper(int(values["Wiper"]))
+            self._headlight = Headlight(int(values["Headlight"]))
+
+    def _fail(self, message: cantools.database.Message, what: str) -> None:
+        self.violations.append(f"{message.name}: {what}")
+
+    def _check(
+        self, message: cantools.database.Message, data: bytes, values: dict[str, object]
+    ) -> None:
+        if crc8_j1850_bitwise(data[:7] + b"\0") != data[7]:  # over the frame, checksum 0
+            self._fail(message, f"checksum {data.hex()}")
+        counter = int(values["Counter"])
+        last = self._counters.get(message.frame_id)
+        if last is not None and counter != (last + 1) % 16:
+            self._fail(message, f"counter {last} -> {counter}")
+        self._counters[message.frame_id] = counter
+        for name, value in values.items():
+            number = float(value)
+            if not math.isfinite(number):
+                self._fail(message, f"{name} = {number}")
+            limits = getattr(self.sm, _LIMITS[name], None) if name in _LIMITS else None
+            if limits is not None:
+                slack = message.get_signal_by_name(name).scale / 2 + 1e-9
+                if not limits.min - slack <= number <= limits.max + slack:
+                    self._fail(message, f"{name} = {number} outside [{limits.min}, {limits.max}]")
+        if values.get("EnableCmd") == 0 and (
+            float(values.get("AccelCmd", 0)) > 0 or float(values.get("ThrottleCmd", 0)) > 0
+        ):
+            self._fail(message, f"disengaged frame asks to go: {values}")
+        if message.name == "VGW_StateCmd":
+            self._check_state(message, values)
+
+    def _check_state(self, message: cantools.database.Message, values: dict[str, object]) -> None:
+        gear = int(values["GearCmd"])
+        moving = abs(self._velocity) > self.sm.gear_shift_velocity_threshold_mps + 0.5
+        if moving and gear not in (Gear.NO_COMMAND, self._gear):
+            self._fail(message, f"gear {gear} at {self._velocity} m/s in {self._gear!r}")
+        wiper = int(values["WiperCmd"])
+        headlight = int(values["HeadlightCmd"])
+        wipers_on = wiper in _RUNNING or (wiper == Wiper.NO_COMMAND and self._wiper in _RUNNING)
+        lamps_on = headlight in _LIT or (
+            headlight == Headlight.NO_COMMAND and self._headlight in _LIT
+        )
+        if wipers_on and not lamps_on:
+            self._fail(message, f"wipers {wiper} with headlights {headlight}")

@@ -1,0 +1,58 @@
+"""The test suite's safety monitor catches what it is there to catch."""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import can
+import cantools
+
+from tests.platforms.rig import ROOT
+from tests.platforms.test_reference_golden import crc8_j1850_bitwise
+from vigateway.config import parse_config
+
+from .harness import BASE
+from .monitor import SafetyMonitor
+
+DBC = ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"
+DB = cantools.database.load_file(str(DBC))
+
+
+def _frame(name: str, counter: int, **values: float) -> can.Message:
+    message = DB.get_message_by_name(name)
+    full = {s.name: 0 for s in message.signals} | values | {"Counter": counter, "Checksum": 0}
+    data = bytearray(message.encode(full))
+    data[7] = crc8_j1850_bitwise(bytes(data[:7]) + b"\0")
+    return can.Message(arbitration_id=message.frame_id, is_extended_id=False, data=data)
+
+
+def test_the_monitor_flags_unsafe_frames() -> None:
+    channel = f"monitor-{uuid.uuid4().hex}"
+    monitor = SafetyMonitor(channel, parse_config(BASE), DBC)
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        frames = [
+            _frame("VGW_ControlCmd", 0, AccelCmd=1.0, EnableCmd=1),  # fine
+            _frame("VGW_ControlCmd", 1, AccelCmd=4.0, EnableCmd=1),  # beyond 3 m/s^2
+            _frame("VGW_ControlCmd", 3, AccelCmd=0.0),  # a counter skipped
+            _frame("VGW_ControlCmd", 4, AccelCmd=1.0, EnableCmd=0),  # disengaged, accelerating
+            _frame("VEH_Odometry", 0, VelocityMps=10.0),
+            _frame("VGW_StateCmd", 0, GearCmd=2, WiperCmd=2, HeadlightCmd=1),  # reverse at speed
+        ]
+        bad = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))  # bad CRC
+        for frame in [*frames, bad]:
+            bus.send(frame)
+        deadline = time.monotonic() + 5
+        while len(monitor.violations) < 6 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        monitor.close()
+        bus.shutdown()
+    text = "\n".join(monitor.violations)
+    assert "AccelCmd = 4.0 outside [-3.0, 3.0]" in text
+    assert "counter 1 -> 3" in text
+    assert "disengaged frame asks to go" in text
+    assert "gear 2 at 10.0 m/s" in text
+    assert "wipers 2 with headlights 1" in text
+    assert "checksum 0000000000000000" in text
