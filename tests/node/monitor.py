@@ -43,7 +43,8 @@ _LIT = (Headlight.ON, Headlight.HIGH)
 class SafetyMonitor(can.Listener):
     """Watches the reference protocol on a virtual bus channel."""
 
-    def __init__(self, channel: str, config: Config, dbc: Path) -> None:
+    def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
+        """Listen on ``channel``; with None, frames are handed to ``on_message_received``."""
         self.db = cantools.database.load_file(str(dbc))
         self.sm = config.safety.state_machine
         self.violations: list[str] = []
@@ -53,16 +54,20 @@ class SafetyMonitor(can.Listener):
         self._lock = threading.Lock()
         self._counters: dict[int, int] = {}
         self._velocity = 0.0
-        self._gear = Gear.PARK
-        self._wiper = Wiper.OFF
-        self._headlight = Headlight.OFF
-        self._bus = can.Bus(interface="virtual", channel=channel)
-        self._notifier = can.Notifier(self._bus, [self])
+        self._gear: int = Gear.PARK
+        self._wiper: int = Wiper.OFF
+        self._headlight: int = Headlight.OFF
+        self._bus: can.BusABC | None = None
+        self._notifier: can.Notifier | None = None
+        if channel is not None:
+            self._bus = can.Bus(interface="virtual", channel=channel)
+            self._notifier = can.Notifier(self._bus, [self])
 
     def close(self) -> None:
         """Stop listening (not ``stop``: the Notifier calls that of its listeners)."""
-        self._notifier.stop()
-        self._bus.shutdown()
+        if self._notifier is not None and self._bus is not None:
+            self._notifier.stop()
+            self._bus.shutdown()
 
     def assert_clean(self) -> None:
         """No violation, and the gateway was seen sending."""
@@ -89,9 +94,10 @@ class SafetyMonitor(can.Listener):
         if name == "VEH_Odometry":
             self._velocity = float(values["VelocityMps"])
         elif name == "VEH_StateReport":
-            self._gear = Gear(int(values["Gear"]))
-            self._wiper = Wiper(int(values["Wiper"]))
-            self._headlight = Headlight(int(values["Headlight"]))
+            # Raw codes: a vehicle may report one that has no name.
+            self._gear = int(values["Gear"])
+            self._wiper = int(values["Wiper"])
+            self._headlight = int(values["Headlight"])
 
     def _fail(self, message: cantools.database.Message, what: str) -> None:
         self.violations.append(f"{message.name}: {what}")
@@ -126,7 +132,7 @@ class SafetyMonitor(can.Listener):
         gear = int(values["GearCmd"])
         moving = abs(self._velocity) > self.sm.gear_shift_velocity_threshold_mps + 0.5
         if moving and gear not in (Gear.NO_COMMAND, self._gear):
-            self._fail(message, f"gear {gear} at {self._velocity} m/s in {self._gear!r}")
+            self._fail(message, f"gear {gear} at {self._velocity} m/s in gear {self._gear}")
         wiper = int(values["WiperCmd"])
         headlight = int(values["HeadlightCmd"])
         wipers_on = wiper in _RUNNING or (wiper == Wiper.NO_COMMAND and self._wiper in _RUNNING)

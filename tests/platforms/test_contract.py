@@ -99,7 +99,9 @@ def test_engaged_commands_reach_the_vehicle(rig: Rig) -> None:
     assert state is not None
     assert state.value.gear == Gear.DRIVE
     assert rig.platform.stale_reports(rig.now_ns) == ()
-    assert rig.platform.counters == {}
+    counters = dict(rig.platform.counters)
+    assert counters.pop("rx_ok") > 0
+    assert counters == {}  # nothing rejected, nothing unknown
 
 
 def test_state_commands_reach_the_vehicle(rig: Rig) -> None:

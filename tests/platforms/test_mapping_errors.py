@@ -237,7 +237,12 @@ def test_bad_frames_are_rejected_and_counted(tmp_path: Path) -> None:
         assert platform.update(
             can.Message(arbitration_id=0x200, is_extended_id=False, data=skipped), 4
         ) is (PlatformStatus.INVALID)
-        assert platform.counters == {"wrong_length": 1, "bad_checksum": 1, "bad_counter": 1}
+        assert platform.counters == {
+            "rx_ok": 1,
+            "wrong_length": 1,
+            "bad_checksum": 1,
+            "bad_counter": 1,
+        }
         # Three rejections in a row: stale, although the last good frame is recent.
         assert platform.stale_reports(5) == ("VEH_Odometry",)
         odometry = platform.odometry

@@ -370,6 +370,7 @@ class DbcPlatform(PlatformInterface):
         if decoded is None:
             return PlatformStatus.INVALID
         rx.rejections = 0
+        self._counts["rx_ok"] += 1
         if rx.too_fast(now_ns):
             self._counts[f"rate_high_{rx.codec.name}"] += 1  # a second sender, or a faulty ECU
         rx.last_ok_ns = now_ns
