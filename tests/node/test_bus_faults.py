@@ -198,3 +198,22 @@ async def test_a_second_sender_of_our_command_ids_is_critical() -> None:
                 await rig.until(lambda: g.supervisor.phase is Phase.ACTIVE)
         finally:
             node.shutdown()
+
+
+@pytest.mark.parametrize("fault", ["silent", "frozen", "bad_checksum", "skip_counter"])
+@pytest.mark.asyncio
+async def test_a_silent_frozen_or_corrupt_vehicle_is_critical(fault: str) -> None:
+    async with running() as rig:
+        await rig.engage_and_drive()
+        g = rig.gateway
+        async with rig.streaming():
+            getattr(rig.ecu.faults, fault).add("VEH_Odometry")
+            await _stopped_for(rig, StopReason.STALE_VEHICLE)
+            status = await rig.client.wait_for(
+                "status", lambda m: "stale_vehicle_reports" in m["critical"]
+            )
+            assert status["stale_reports"] == ["VEH_Odometry"]
+            getattr(rig.ecu.faults, fault).clear()
+            await rig.until(lambda: not g.supervisor.critical)
+            rig.engage()
+            await rig.until(lambda: g.supervisor.phase is Phase.ACTIVE)

@@ -30,7 +30,7 @@ import contextlib
 import gc
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -78,6 +78,7 @@ from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, S
 
 _NS_PER_MS = 1_000_000
 _FINE_S = 0.001  # epoll wakes in whole milliseconds
+_FIGURES = 20_000  # latencies and TX lateness kept for the summary and the benchmarks
 _KINDS: dict[str, type] = {
     "ackermann": AckermannControlCommand,
     "basic": VehicleControlCommand,
@@ -173,8 +174,9 @@ class Gateway:
         self._tx_waiter: asyncio.Future[None] | None = None
         self._expiry: asyncio.TimerHandle | None = None
         self._pending_arrival_ns: int | None = None
-        self.latencies_ns: list[int] = []
-        self.tx_lateness_ns: list[int] = []
+        # The latest figures only: memory stays flat however long the gateway runs.
+        self.latencies_ns: deque[int] = deque(maxlen=_FIGURES)
+        self.tx_lateness_ns: deque[int] = deque(maxlen=_FIGURES)
         self.phase = Phase.WAITING
 
     # --- the task group ------------------------------------------------------------------------
@@ -201,10 +203,11 @@ class Gateway:
         """After a crash: try once to leave the vehicle disengaged."""
         self._done.set()
         # Nothing here may hide the error that ended the gateway.
+        status: object = "failed"
         with contextlib.suppress(Exception):
-            self.platform.send_disengaged()
+            status = str(self.platform.send_disengaged())
         with contextlib.suppress(Exception):
-            self.log.error("gateway_failed", action="sent disengaged frames")
+            self.log.error("gateway_failed", action="disengaged frames", status=status)
 
     async def _ingest(self) -> None:
         await self.link.start()
@@ -442,8 +445,7 @@ class Gateway:
                 await asyncio.sleep(0)
                 await asyncio.sleep(0)
                 lateness = loop.time() - deadline
-                if len(self.tx_lateness_ns) < 100_000:
-                    self.tx_lateness_ns.append(round(lateness * 1e9))
+                self.tx_lateness_ns.append(round(lateness * 1e9))
         finally:
             self._stop_reader(join=True)
 
@@ -561,8 +563,7 @@ class Gateway:
         self.counts[f"tx_{status}"] += 1
         self._sent_motion = _motion(control, self.sm.odometry.velocity_mps)
         if self._pending_arrival_ns is not None:
-            if len(self.latencies_ns) < 100_000:
-                self.latencies_ns.append(self.clock() - self._pending_arrival_ns)
+            self.latencies_ns.append(self.clock() - self._pending_arrival_ns)
             self._pending_arrival_ns = None
         # The TX cycle runs: that is what the systemd watchdog watches (a critical fault is the
         # gateway's own to handle, with the safe stop and the bus reopen).
@@ -775,7 +776,7 @@ class Gateway:
 
     def _summary(self, interval_ns: int) -> None:
         seconds = interval_ns / 1e9
-        lat = sorted(self.latencies_ns[-10_000:])
+        lat = sorted(self.latencies_ns)
         p50 = lat[len(lat) // 2] / 1e3 if lat else None
         p99 = lat[min(len(lat) - 1, int(len(lat) * 0.99))] / 1e3 if lat else None
         counts = dict(self.counts)
