@@ -55,12 +55,17 @@ class SoakResult:
     cycle_ms: float
     phases: Counter[str]
     rss_trend: list[tuple[float, int]]
+    rejections: dict[str, int]
+
+    def as_dict(self) -> dict[str, object]:
+        """The figures, for JSON."""
+        return {k: (dict(v) if isinstance(v, Counter) else v) for k, v in vars(self).items()}
 
     def lines(self) -> list[str]:
         growth = (self.rss_end - self.rss_start) / 1e6
         return [
             f"{self.seconds:.0f} s: {self.commands_sent} commands sent, {self.accepted} accepted,"
-            f" {self.rejected} rejected",
+            f" {self.rejected} rejected {self.rejections or ''}",
             f"other traffic: {self.traffic_sent} frames sent, {self.traffic_seen} seen by the"
             f" gateway ({self.traffic_sent / self.seconds:.0f}/s)",
             f"gateway RX: {self.rx_frames} frames, {self.rx_accounted} accounted for",
@@ -155,7 +160,7 @@ async def soak(seconds: float, traffic_fps: int = 5000, command_hz: float = 100)
         finally:
             traffic.close()
         rss_end = rss_bytes()
-        await _until(rig, lambda: g.link.counts["accepted"] >= sent)
+        await _until(rig, lambda: g.link.counts["datagrams"] >= sent)
         await _until(rig, lambda: g.platform.counters.get("unknown_id", 0) >= traffic.sent)
         await _until(rig, lambda: _vehicle_received(rig, tx_frames) >= sum(tx_frames.values()))
         result = _result(rig, seconds, sent, traffic.sent, tx_frames, phases)
@@ -220,4 +225,5 @@ def _result(
         cycle_ms=g.config.node.cycle_time_ms,
         phases=phases,
         rss_trend=[],
+        rejections={k: n for k, n in g.link.counts.items() if k.startswith("rejected_")},
     )

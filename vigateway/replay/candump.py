@@ -1,0 +1,442 @@
+"""candump logs (``candump -l`` / ``-L``), read in chunks with vectorized parsing.
+
+A line is ``(<seconds>.<fraction>) <interface> <id>#<data>`` with an optional direction flag
+(`` R`` received, `` T`` sent, as ``candump -L`` with ``-x`` and vigateway's recorder write):
+classic ids of 3 hex digits, extended ids and error frames of 8 (``CAN_ERR_FLAG`` 0x20000000
+marks an error frame), data as hex pairs, ``R`` or ``R<dlc>`` for a remote frame, ``##<flags>``
+for CAN FD. Files ending in ``.gz`` are read through gzip.
+
+The common shape (classic frames, timestamps whose digits fit in 53 bits) is parsed a chunk at a
+time with numpy: lines grouped by length, each group's lines that share one shape parsed as a
+matrix, field by field. Every other line goes through a regular expression, and a line that is
+not a frame there either is reported with its line number. Timestamps are exact: the digits
+make an integer that is divided once by a power of ten, the same correctly rounded double that
+``float()`` of the text gives.
+"""
+
+from __future__ import annotations
+
+import gzip
+import re
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from vigateway.errors import VigatewayError
+from vigateway.replay.frames import RX, TX, BadLine, FrameBatch, empty_batch
+
+CAN_ERR_FLAG = 0x20000000
+CAN_EFF_MASK = 0x1FFFFFFF
+FD_LENGTHS = frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64})
+CHUNK_BYTES = 1 << 24
+
+_HEX = np.full(256, 255, np.uint8)
+for _i, _c in enumerate(b"0123456789abcdef"):
+    _HEX[_c] = _i
+for _i, _c in enumerate(b"ABCDEF"):
+    _HEX[_c] = 10 + _i
+_DIGIT = np.full(256, 255, np.uint8)
+for _i, _c in enumerate(b"0123456789"):
+    _DIGIT[_c] = _i
+
+_LINE = re.compile(rb"\((\d+)\.(\d+)\)\s+(\S+)\s+([0-9A-Fa-f]+)(##|#)(\S*)(?:\s+([RT]))?\s*")
+_HEXDATA = re.compile(rb"(?:[0-9A-Fa-f]{2})*")
+
+
+class LogError(VigatewayError):
+    """A file that cannot be read as a log."""
+
+
+OnBad = Callable[[BadLine], None]
+
+
+def read_candump(
+    path: str | Path, *, on_bad: OnBad | None = None, chunk_bytes: int = CHUNK_BYTES
+) -> Iterator[FrameBatch]:
+    """The frames of a candump log, a chunk at a time (memory stays flat)."""
+    p = Path(path)
+    try:
+        f = gzip.open(p, "rb") if p.suffix == ".gz" else open(p, "rb")  # noqa: SIM115
+    except OSError as err:
+        raise LogError(f"{p}: cannot read: {err.strerror or err}") from err
+    try:
+        yield from _chunks(f, p, on_bad or (lambda bad: None), chunk_bytes)
+    finally:
+        f.close()
+
+
+class _Readable(Protocol):
+    def read(self, size: int = -1, /) -> bytes: ...
+
+
+def _chunks(f: _Readable, path: Path, on_bad: OnBad, chunk_bytes: int) -> Iterator[FrameBatch]:
+    carry = b""
+    line_base = 1
+    first = True
+    while True:
+        try:
+            block = f.read(chunk_bytes)
+        except (OSError, EOFError) as err:  # a truncated or corrupt .gz
+            raise LogError(f"{path}: cannot read: {err}") from err
+        final = not block
+        data = carry + block
+        if not final:
+            cut = data.rfind(b"\n")
+            if cut < 0:
+                carry = data
+                continue
+            carry, data = data[cut + 1 :], data[: cut + 1]
+        if first and b"\0" in data[:4096]:
+            raise LogError(f"{path}: not a candump log (binary data)")
+        bad: list[BadLine] = []
+        batch, lines = parse_chunk(data, line_base, bad.append)
+        if first and len(batch) == 0 and bad:
+            b = bad[0]
+            msg = f"{path}: not a candump log (line {b.line}: {b.reason}: {b.text[:60]!r})"
+            raise LogError(msg)
+        first = first and len(batch) == 0 and not bad
+        for b in bad:
+            on_bad(b)
+        line_base += lines
+        if len(batch):
+            yield batch
+        if final:
+            return
+
+
+class _Template:
+    """Where the fields of one line shape are: every line of that length and shape shares it."""
+
+    __slots__ = ("data", "dot", "flag", "hsh", "length", "rp", "sp1", "sp2")
+
+    def __init__(self, line: bytes) -> None:
+        m = _LINE.fullmatch(line)
+        if m is None or m.group(5) != b"#" or m.group(6)[:1] == b"R" or b"_" in m.group(6):
+            raise ValueError
+        self.length = len(line)
+        self.dot = m.end(1)
+        self.rp = m.end(2)
+        self.sp1 = m.start(3) - 1
+        self.sp2 = m.start(4) - 1
+        self.hsh = m.start(5)
+        self.data = (m.start(6), m.end(6))
+        self.flag = m.group(7) is not None
+        ident, data = m.group(4), m.group(6)
+        digits = len(m.group(1)) + len(m.group(2))
+        if (
+            len(ident) not in (3, 8)
+            or len(data) % 2
+            or len(data) > 16
+            or digits > 18
+            or m.start(3) != self.rp + 2
+            or m.start(4) != m.end(3) + 1
+        ):
+            raise ValueError
+
+
+def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, int]:  # noqa: PLR0915
+    """Parse whole lines; return the frames and how many lines the chunk held.
+
+    Lines are grouped by length; in each group, the lines that share the first line's shape
+    (its separators in the same columns, every field of the right characters) are parsed as one
+    matrix, column by column. The rest are parsed one at a time.
+    """
+    a = np.frombuffer(buf, np.uint8)
+    nl = np.flatnonzero(a == 10)
+    ends = nl if len(a) == 0 or a[-1] == 10 else np.append(nl, len(a))
+    n = len(ends)
+    if n == 0:
+        return empty_batch(), 0
+    starts = np.concatenate(([0], nl[: n - 1] + 1)).astype(np.intp)
+    ends = ends.astype(np.intp)
+    ends = ends - ((ends > starts) & (a[np.maximum(ends - 1, 0)] == 13))
+    lengths = ends - starts
+
+    t = np.zeros(n, np.float64)
+    ident = np.zeros(n, np.uint64)
+    data = np.zeros((n, 8), np.uint8)
+    length = np.zeros(n, np.int16)
+    eight = np.zeros(n, np.bool_)
+    direction = np.zeros(n, np.int8)
+    channel = np.zeros(n, np.int32)
+    valid = np.zeros(n, np.bool_)
+    names: list[str] = []
+
+    order = np.argsort(lengths, kind="stable")
+    sorted_lengths = lengths[order]
+    cuts = np.flatnonzero(np.diff(sorted_lengths)) + 1
+    for rows in np.split(order, cuts):
+        width = int(lengths[rows[0]])
+        if width == 0:
+            continue
+        template = _template_of(buf, starts, ends, rows)
+        if template is None:
+            continue
+        if len(rows) == n and n * (width + 1) == len(a) and (nl == starts + width).all():
+            m = np.ascontiguousarray(a.reshape(n, width + 1)[:, :width].T)  # all lines alike
+        else:
+            m = a[np.arange(width)[:, None] + starts[rows]]
+        v = _hex_values(m)
+        ok = _shape_ok(m, v, template)
+        r = rows[ok]
+        if not ok.all():
+            m, v = m[:, ok], v[:, ok]
+        parsed = _fill(m, v, r, template, t, ident, data, length, eight, direction, channel, names)
+        valid[r[parsed]] = True
+    valid &= ~(~eight & (ident > 0x7FF))  # a 3-digit id above 0x7FF is not a frame
+
+    is_error = valid & eight & ((ident & CAN_ERR_FLAG) != 0)
+    index = np.flatnonzero(valid)
+    batch = FrameBatch(
+        t=t[index],
+        channel=channel[index],
+        channels=names,
+        arbitration_id=np.where(is_error, ident & CAN_EFF_MASK, ident)[index].astype(np.uint32),
+        is_extended=(valid & eight & ~is_error)[index],
+        is_remote=np.zeros(len(index), np.bool_),
+        is_error=is_error[index],
+        is_fd=np.zeros(len(index), np.bool_),
+        length=length[index],
+        data=data[index],
+        line=line_base + index.astype(np.int64),
+        direction=direction[index],
+    )
+    extra: list[tuple[int, float, str, int, bool, bool, bool, bool, bytes, int]] = []
+    for i in np.flatnonzero((lengths > 0) & ~valid).tolist():
+        text = buf[starts[i] : ends[i]]
+        frame = _parse_line(text)
+        if isinstance(frame, str):
+            on_bad(BadLine(line_base + i, text.decode("ascii", "replace"), frame))
+            continue
+        extra.append((i, *frame))
+    if extra:
+        batch = _merge(batch, extra, line_base)
+    return batch, n
+
+
+def _template_of(
+    buf: bytes, starts: npt.NDArray[np.intp], ends: npt.NDArray[np.intp], rows: npt.NDArray[np.intp]
+) -> _Template | None:
+    """The shape of the first few lines of a group that has one."""
+    for i in rows[:4].tolist():
+        try:
+            return _Template(buf[starts[i] : ends[i]])
+        except ValueError:
+            continue
+    return None
+
+
+def _hex_values(m: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+    """The hex value of every character, 255 for one that is not a hex digit.
+
+    Arithmetic on whole arrays (vectorized by the CPU) rather than a table lookup per byte:
+    ``c & 15`` plus 9 for letters gives 0-15 for 0-9, A-F and a-f.
+    """
+    digit = (m - np.uint8(48)) < 10
+    letter = ((m | np.uint8(0x20)) - np.uint8(97)) < 6
+    value = (m & np.uint8(15)) + np.uint8(9) * (m >> np.uint8(6))
+    value[~(digit | letter)] = 255
+    return value
+
+
+def _shape_ok(
+    m: npt.NDArray[np.uint8], v: npt.NDArray[np.uint8], tp: _Template
+) -> npt.NDArray[np.bool_]:
+    """Which lines of a group have the template's shape, every field well formed.
+
+    ``m`` holds the lines column by column (one row per character position), ``v`` the hex
+    value of every character (255: not a hex digit).
+    """
+    ok: npt.NDArray[np.bool_] = (
+        (m[0] == ord("(")) & (m[tp.dot] == ord(".")) & (m[tp.rp] == ord(")"))
+    )
+    ok &= (m[tp.sp1] == 32) & (m[tp.sp2] == 32) & (m[tp.hsh] == ord("#"))
+    ok &= v[1 : tp.dot].max(axis=0) < 10
+    ok &= v[tp.dot + 1 : tp.rp].max(axis=0) < 10
+    ok &= m[tp.sp1 + 1 : tp.sp2].min(axis=0) > 32
+    ok &= v[tp.sp2 + 1 : tp.hsh].max(axis=0) < 16
+    d0, d1 = tp.data
+    if d1 > d0:
+        ok &= v[d0:d1].max(axis=0) < 16
+    if tp.flag:
+        last = m[tp.length - 1]
+        ok &= (m[d1] == 32) & ((last == ord("R")) | (last == ord("T")))
+    return ok
+
+
+def _number(v: npt.NDArray[np.uint8], base: int) -> npt.NDArray[np.float64]:
+    """The digits (one row per position) of each line as a number: exact below 2**53."""
+    weights = float(base) ** np.arange(v.shape[0] - 1, -1, -1)
+    return weights @ v.astype(np.float64)
+
+
+def _fill(  # noqa: PLR0913, PLR0917 (the columns being filled)
+    m: npt.NDArray[np.uint8],
+    v: npt.NDArray[np.uint8],
+    r: npt.NDArray[np.intp],
+    tp: _Template,
+    t: npt.NDArray[np.float64],
+    ident: npt.NDArray[np.uint64],
+    data: npt.NDArray[np.uint8],
+    length: npt.NDArray[np.int16],
+    eight: npt.NDArray[np.bool_],
+    direction: npt.NDArray[np.int8],
+    channel: npt.NDArray[np.int32],
+    names: list[str],
+) -> npt.NDArray[np.bool_]:
+    """Parse the lines of one shape, field by field; return those parsed (the rest: slow)."""
+    if not len(r):
+        return np.zeros(0, np.bool_)
+    fl = tp.rp - tp.dot - 1
+    scale = float(10**fl)
+    # All the timestamp's digits as one integer, exact below 2**53 (the rest go to the slow
+    # path, whose float() does it); one division by a power of ten then rounds correctly: the
+    # double that float() of the text gives.
+    exact = _number(v[1 : tp.dot], 10) * scale + _number(v[tp.dot + 1 : tp.rp], 10)
+    t[r] = exact / scale
+    width = tp.hsh - tp.sp2 - 1
+    ident[r] = _number(v[tp.sp2 + 1 : tp.hsh], 16).astype(np.uint64)
+    eight[r] = width == 8
+    d0, d1 = tp.data
+    data[r, : (d1 - d0) // 2] = ((v[d0:d1:2] << 4) | v[d0 + 1 : d1 : 2]).T
+    length[r] = (d1 - d0) // 2
+    if tp.flag:
+        direction[r] = np.where(m[tp.length - 1] == ord("R"), RX, TX)
+    chars = m[tp.sp1 + 1 : tp.sp2]
+    cw = chars.shape[0]
+    if cw <= 8:  # a name in one integer: unique() on integers is fast
+        packed = np.zeros((len(r), 8), np.uint8)
+        packed[:, :cw] = chars.T
+        codes, inverse = np.unique(packed.view("<u8").ravel(), return_inverse=True)
+        found = [int(c).to_bytes(8, "little")[:cw] for c in codes]
+    else:
+        uniq, inverse = np.unique(chars.T, axis=0, return_inverse=True)
+        found = [bytes(u) for u in uniq]
+    lookup = []
+    for raw in found:
+        name = raw.decode("ascii", "replace")
+        if name not in names:
+            names.append(name)
+        lookup.append(names.index(name))
+    channel[r] = np.asarray(lookup, np.int32)[inverse.ravel()]
+    fits: npt.NDArray[np.bool_] = exact < 2**53
+    return fits
+
+
+def _parse_line(  # noqa: PLR0911, PLR0912 (one return per reason a line is refused)
+    text: bytes,
+) -> tuple[float, str, int, bool, bool, bool, bool, bytes, int] | str:
+    """One line the fast path did not take: the frame, or why it is not one."""
+    m = _LINE.fullmatch(text)
+    if m is None:
+        return "not a candump line"
+    whole, frac, channel, ident_text, sep, body, flag = m.groups()
+    t = float(whole + b"." + frac)
+    ident = int(ident_text, 16)
+    if len(ident_text) == 3:
+        if ident > 0x7FF:
+            return "a 3-digit id above 0x7FF"
+        extended = error = False
+    elif len(ident_text) == 8:
+        error = bool(ident & CAN_ERR_FLAG)
+        extended = not error
+        ident &= CAN_EFF_MASK
+    else:
+        return "the id must have 3 or 8 hex digits"
+    remote = fd = False
+    if sep == b"##":
+        if not body or _HEX[body[0]] > 15:
+            return "CAN FD data without its flags digit"
+        body = body[1:]
+        fd = True
+    elif body[:1] == b"R":
+        remote = True
+        dlc = body[1:]
+        if dlc and not (len(dlc) == 1 and dlc.isdigit() and int(dlc) <= 8):
+            return "a remote frame's length must be one digit 0-8"
+        data = bytes(int(dlc) if dlc else 0)
+        return (
+            t,
+            channel.decode("ascii", "replace"),
+            ident,
+            extended,
+            remote,
+            error,
+            fd,
+            data,
+            _dir(flag),
+        )
+    elif b"_" in body:  # len8_dlc: 8 bytes and the raw DLC after an underscore
+        body, _, dlc = body.partition(b"_")
+        if len(body) != 16 or len(dlc) != 1 or _HEX[dlc[0]] > 15:
+            return "a raw DLC suffix needs 8 data bytes and one hex digit"
+    if not _HEXDATA.fullmatch(body):
+        return "the data must be pairs of hex digits"
+    data = bytes.fromhex(body.decode("ascii"))
+    if fd and len(data) not in FD_LENGTHS:
+        return f"{len(data)} bytes is not a CAN FD length"
+    if not fd and len(data) > 8:
+        return "more than 8 data bytes in a classic frame"
+    return (
+        t,
+        channel.decode("ascii", "replace"),
+        ident,
+        extended,
+        remote,
+        error,
+        fd,
+        data,
+        _dir(flag),
+    )
+
+
+def _dir(flag: bytes | None) -> int:
+    return {b"R": RX, b"T": TX}.get(flag or b"", 0)
+
+
+def _merge(
+    batch: FrameBatch,
+    extra: list[tuple[int, float, str, int, bool, bool, bool, bool, bytes, int]],
+    line_base: int,
+) -> FrameBatch:
+    """The fast rows and the others, back in line order."""
+    width = max(8, *(len(e[8]) for e in extra))
+    names = list(batch.channels)
+    codes = {name: i for i, name in enumerate(names)}
+    m = len(extra)
+    data = np.zeros((m, width), np.uint8)
+    channel = np.zeros(m, np.int32)
+    for k, e in enumerate(extra):
+        code = codes.setdefault(e[2], len(codes))
+        if code == len(names):
+            names.append(e[2])
+        channel[k] = code
+        data[k, : len(e[8])] = np.frombuffer(e[8], np.uint8)
+    fast_data = batch.data
+    if width > fast_data.shape[1]:
+        fast_data = np.pad(fast_data, ((0, 0), (0, width - fast_data.shape[1])))
+    line = np.concatenate((batch.line, np.array([line_base + e[0] for e in extra], np.int64)))
+    order = np.argsort(line, kind="stable")
+
+    def cat(
+        fast: npt.NDArray[np.generic], slow: list[object], dtype: type
+    ) -> npt.NDArray[np.generic]:
+        return np.concatenate((fast, np.array(slow, dtype)))[order]
+
+    return FrameBatch(
+        t=cat(batch.t, [e[1] for e in extra], np.float64),
+        channel=np.concatenate((batch.channel, channel))[order],
+        channels=names,
+        arbitration_id=cat(batch.arbitration_id, [e[3] for e in extra], np.uint32),
+        is_extended=cat(batch.is_extended, [e[4] for e in extra], np.bool_),
+        is_remote=cat(batch.is_remote, [e[5] for e in extra], np.bool_),
+        is_error=cat(batch.is_error, [e[6] for e in extra], np.bool_),
+        is_fd=cat(batch.is_fd, [e[7] for e in extra], np.bool_),
+        length=cat(batch.length, [len(e[8]) for e in extra], np.int16),
+        data=np.concatenate((fast_data, data))[order],
+        line=line[order],
+        direction=cat(batch.direction, [e[9] for e in extra], np.int8),
+    )

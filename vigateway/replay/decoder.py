@@ -1,0 +1,335 @@
+"""A decoder compiled from a cantools database: whole columns of frames at once, exactly.
+
+For each message of at most 8 bytes the signals become shifts and masks on the frame as one
+64-bit word (little-endian for Intel signals, big-endian for Motorola), then sign extension,
+IEEE floats, and the scaling that cantools applies — the same conversion objects
+(``BaseConversion.factory``), the same operations in the same order, so every value equals
+``Message.decode(data, decode_choices=False)``: integers stay integers (int64/uint64, Python
+ints past 64 bits), scaled values are the same doubles. Simple multiplexing (one multiplexer
+signal) is vectorized: a signal is present where the multiplexer's value is one of its ids, and
+a frame whose value is none of them is an error, as cantools says. Messages longer than 8 bytes,
+nested multiplexers and containers are decoded frame by frame with cantools itself.
+
+Frames shorter than their message are errors (cantools' "Wrong data size"); longer ones are cut
+to the message's length, as cantools does.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import cantools
+import numpy as np
+import numpy.typing as npt
+from cantools.database.conversion import (
+    BaseConversion,
+    IdentityConversion,
+    LinearIntegerConversion,
+)
+
+from vigateway.replay.frames import FrameBatch
+
+Column = npt.NDArray[Any]
+
+
+@dataclass
+class Decoded:
+    """The frames of one message in a batch.
+
+    Row numbers in the batch, then one column per signal; ``present`` masks a column that
+    multiplexing leaves out of some frames.
+    """
+
+    message: str
+    frame_id: int
+    rows: npt.NDArray[np.intp]
+    columns: dict[str, Column]
+    present: dict[str, npt.NDArray[np.bool_]] = field(default_factory=dict)
+
+
+@dataclass
+class _Signal:
+    name: str
+    shift: int
+    mask: np.uint64
+    big_endian: bool
+    length: int
+    signed: bool
+    is_float: bool
+    conversion: BaseConversion
+    mux_ids: frozenset[int] | None
+
+
+class _Message:
+    def __init__(self, message: cantools.database.Message) -> None:
+        self.message = message
+        self.name: str = message.name
+        self.frame_id: int = message.frame_id
+        self.length: int = message.length
+        self.signals = [_compile(s) for s in message.signals]
+        multiplexers = [s for s in message.signals if s.is_multiplexer]
+        self.mux: str | None = multiplexers[0].name if multiplexers else None
+        # The multiplexer values cantools accepts: every signal's ids, and the multiplexer's
+        # own choices (a value with no signals of its own).
+        ids = {i for s in message.signals for i in (s.multiplexer_ids or ())}
+        if multiplexers and multiplexers[0].choices:
+            ids |= {int(k) for k in multiplexers[0].choices}
+        self.mux_ids = np.array(sorted(ids), np.int64)
+        self.vectorized = (
+            self.length <= 8
+            and not message.is_container
+            and len(multiplexers) <= 1
+            and all(s.multiplexer_ids is None for s in multiplexers)
+            and all(s.multiplexer_signal in (None, self.mux) for s in message.signals)
+            and self._layout_ok()
+        )
+
+    def _layout_ok(self) -> bool:
+        """No signal past the message's length, none overlapping another it appears with.
+
+        cantools cannot unpack those ("unpacking failed"); they go frame by frame, to cantools.
+        """
+        fixed = 0
+        branches: dict[int, int] = {}
+        for s in self.signals:
+            bits = _bits(s)
+            if bits >> (8 * self.length):
+                return False
+            if s.mux_ids is None:
+                if fixed & bits:
+                    return False
+                fixed |= bits
+                continue
+            for i in s.mux_ids:
+                if branches.get(i, 0) & bits:
+                    return False
+                branches[i] = branches.get(i, 0) | bits
+        return not any(fixed & b for b in branches.values())
+
+
+def _bits(s: _Signal) -> int:
+    """The signal's bits, numbered byte * 8 + bit (bit 0 the least significant)."""
+    out = 0
+    for k in range(s.shift, s.shift + s.length):
+        out |= 1 << ((7 - k // 8) * 8 + k % 8 if s.big_endian else k)
+    return out
+
+
+_EXTENDED = 0x80000000
+
+
+def _key(frame_id: int, extended: bool) -> int:
+    return frame_id | _EXTENDED if extended or frame_id > 0x7FF else frame_id
+
+
+def _compile(signal: cantools.database.Signal) -> _Signal:
+    big = signal.byte_order == "big_endian"
+    if big:
+        msb = 8 * (signal.start // 8) + (7 - signal.start % 8)  # from the first byte's MSB
+        shift = 64 - msb - signal.length
+    else:
+        shift = signal.start
+    conversion = BaseConversion.factory(
+        scale=signal.scale, offset=signal.offset, choices=None, is_float=signal.is_float
+    )
+    mux_ids = frozenset(signal.multiplexer_ids) if signal.multiplexer_ids is not None else None
+    return _Signal(
+        name=signal.name,
+        shift=shift,
+        mask=np.uint64((1 << signal.length) - 1),
+        big_endian=big,
+        length=signal.length,
+        signed=signal.is_signed,
+        is_float=signal.is_float,
+        conversion=conversion,
+        mux_ids=mux_ids,
+    )
+
+
+class Decoder:
+    """Decodes batches of frames against a database; counts what it could not decode."""
+
+    def __init__(
+        self,
+        db: cantools.database.can.Database,
+        *,
+        messages: set[str] | None = None,
+        signals: set[str] | None = None,
+    ) -> None:
+        chosen = [m for m in db.messages if messages is None or m.name in messages]
+        self.messages = {_key(m.frame_id, m.is_extended_frame): _Message(m) for m in chosen}
+        self.signals = signals
+        self.counts: Counter[str] = Counter()
+        """frames, decoded, unknown_id, remote, error_frame, and errors per message."""
+
+    def decode(self, batch: FrameBatch) -> list[Decoded]:
+        """Every frame of the batch that a chosen message knows, by message."""
+        self.counts["frames"] += len(batch)
+        plain = ~batch.is_remote & ~batch.is_error
+        self.counts["remote"] += int(batch.is_remote.sum())
+        self.counts["error_frame"] += int(batch.is_error.sum())
+        # cantools' lookup: an extended frame, or any id above 0x7FF, matches extended messages.
+        ids = batch.arbitration_id.astype(np.uint64)
+        ids = np.where(batch.is_extended | (ids > 0x7FF), ids | np.uint64(_EXTENDED), ids)
+        rows_all = np.flatnonzero(plain)
+        order = rows_all[np.argsort(ids[rows_all], kind="stable")]
+        sorted_ids = ids[order]
+        cuts = np.flatnonzero(np.diff(sorted_ids)) + 1
+        out: list[Decoded] = []
+        known = 0
+        for rows in np.split(order, cuts) if len(order) else []:
+            message = self.messages.get(int(ids[rows[0]]))
+            if message is None:
+                continue
+            known += len(rows)
+            decoded = self._message(message, batch, rows)
+            if decoded is not None:
+                out.append(decoded)
+        self.counts["unknown_id"] += len(order) - known
+        return out
+
+    def _message(
+        self, m: _Message, batch: FrameBatch, rows: npt.NDArray[np.intp]
+    ) -> Decoded | None:
+        short = batch.length[rows] < m.length
+        if short.any():
+            self.counts[f"short_{m.name}"] += int(short.sum())
+            rows = rows[~short]
+        if not len(rows):
+            return None
+        if not m.vectorized:
+            return self._one_by_one(m, batch, rows)
+        data = np.ascontiguousarray(batch.data[rows, :8])
+        little = data.view("<u8").ravel()
+        big = little.byteswap() if any(s.big_endian for s in m.signals) else little
+        raw = {s.name: _raw(s, big if s.big_endian else little) for s in m.signals}
+        present: dict[str, npt.NDArray[np.bool_]] = {}
+        odd: Decoded | None = None
+        if m.mux is not None:
+            mux = raw[m.mux]
+            ok = np.isin(mux, m.mux_ids)
+            if not ok.all():
+                # A value cantools has no branch for: cantools decides (almost always an error).
+                odd = self._one_by_one(m, batch, rows[~ok])
+                rows = rows[ok]
+                raw = {k: v[ok] for k, v in raw.items()}
+                mux = raw[m.mux]
+            for s in m.signals:
+                if s.mux_ids is not None:
+                    present[s.name] = np.isin(mux, np.fromiter(s.mux_ids, np.int64))
+        chosen = [s for s in m.signals if self.signals is None or s.name in self.signals]
+        columns = {s.name: _scaled(s, raw[s.name]) for s in chosen}
+        self.counts["decoded"] += len(rows)
+        kept = {k: v for k, v in present.items() if k in columns}
+        decoded = Decoded(m.name, m.frame_id, rows, columns, kept)
+        return decoded if odd is None else _merge(decoded, odd)
+
+    def _one_by_one(
+        self, m: _Message, batch: FrameBatch, rows: npt.NDArray[np.intp]
+    ) -> Decoded | None:
+        names = [
+            s.name for s in m.message.signals if self.signals is None or s.name in self.signals
+        ]
+        values: dict[str, list[Any]] = {n: [] for n in names}
+        kept = []
+        for i in rows.tolist():
+            data = bytes(batch.data[i, : batch.length[i]])
+            try:
+                decoded = m.message.decode(data, decode_choices=False)
+            except (cantools.database.DecodeError, ValueError, KeyError):
+                self.counts[f"error_{m.name}"] += 1
+                continue
+            assert isinstance(decoded, dict)  # noqa: S101 (not a container: decode_containers is off)
+            kept.append(i)
+            for n in names:
+                values[n].append(decoded.get(n))
+        if not kept:
+            return None
+        self.counts["decoded"] += len(kept)
+        columns: dict[str, Column] = {}
+        present: dict[str, npt.NDArray[np.bool_]] = {}
+        for n in names:
+            mask = np.array([v is not None for v in values[n]], np.bool_)
+            columns[n] = _column([0 if v is None else v for v in values[n]])
+            if not mask.all():
+                present[n] = mask
+        return Decoded(m.name, m.frame_id, np.array(kept, np.intp), columns, present)
+
+
+def _merge(a: Decoded, b: Decoded) -> Decoded:
+    """Two decodings of one message's frames, back in frame order."""
+    rows = np.concatenate((a.rows, b.rows))
+    order = np.argsort(rows, kind="stable")
+    n_a, n_b = len(a.rows), len(b.rows)
+    columns: dict[str, Column] = {}
+    present: dict[str, npt.NDArray[np.bool_]] = {}
+    for name in a.columns.keys() | b.columns.keys():
+        ca = a.columns.get(name, np.zeros(n_a, np.int64))
+        cb = b.columns.get(name, np.zeros(n_b, np.int64))
+        if ca.dtype != cb.dtype:
+            ca, cb = ca.astype(object), cb.astype(object)
+        columns[name] = np.concatenate((ca, cb))[order]
+        pa = a.present.get(name, np.full(n_a, name in a.columns))
+        pb = b.present.get(name, np.full(n_b, name in b.columns))
+        mask = np.concatenate((pa, pb))[order]
+        if not mask.all():
+            present[name] = mask
+    return Decoded(a.message, a.frame_id, rows[order], columns, present)
+
+
+def _column(values: list[Any]) -> Column:
+    """A column of cantools values: int64/uint64 or float64 where exact, else Python objects."""
+    if all(type(v) is int for v in values):
+        if all(-(2**63) <= v < 2**63 for v in values):
+            return np.array(values, np.int64)
+        if all(0 <= v < 2**64 for v in values):
+            return np.array(values, np.uint64)
+        return np.array(values, object)
+    if all(type(v) is float for v in values):
+        return np.array(values, np.float64)
+    return np.array(values, object)
+
+
+def _raw(s: _Signal, word: npt.NDArray[np.uint64]) -> Column:
+    """The raw value of a signal in every frame: int64 (uint64 for unsigned 64 bits), float64."""
+    bits = (word >> np.uint64(s.shift)) & s.mask
+    if s.is_float:
+        if s.length == 32:
+            with np.errstate(invalid="ignore"):  # a signalling NaN stays a NaN, quietly
+                return bits.astype(np.uint32).view(np.float32).astype(np.float64)
+        return bits.view(np.float64)
+    if s.signed:
+        if s.length == 64:
+            return bits.view(np.int64)
+        value = bits.astype(np.int64)
+        negative = (bits >> np.uint64(s.length - 1)) & np.uint64(1)
+        return value - (negative.astype(np.int64) << np.int64(s.length))
+    if s.length == 64:
+        return bits
+    return bits.astype(np.int64)
+
+
+def _scaled(s: _Signal, raw: Column) -> Column:  # noqa: PLR0911 (one per conversion kind)
+    """The ``raw_to_scaled`` of cantools on a column, operation for operation."""
+    conv = s.conversion
+    if isinstance(conv, IdentityConversion):
+        return raw
+    scale, offset = conv.scale, conv.offset
+    if isinstance(conv, LinearIntegerConversion):
+        # Python ints: exact whatever the size; int64 while it cannot overflow.
+        bound = (1 << s.length) * abs(scale) + abs(offset)
+        if bound < 2**63 and raw.dtype != np.uint64:
+            return raw * np.int64(scale) + np.int64(offset)
+        return np.array([int(v) * scale + offset for v in raw.tolist()], object)
+    if s.is_float:
+        with np.errstate(invalid="ignore", over="ignore"):  # NaN and inf scale as in Python
+            return raw * float(scale) + float(offset)
+    if isinstance(scale, int):
+        # int * int is exact in Python, then one conversion to float for the float offset.
+        if (1 << s.length) * abs(scale) < 2**63 and raw.dtype != np.uint64:
+            product = raw * np.int64(scale)
+            return product.astype(np.float64) + float(offset)
+        return np.array([float(int(v) * scale) + offset for v in raw.tolist()], np.float64)
+    return raw.astype(np.float64) * float(scale) + float(offset)
