@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from vigateway import __version__
-from vigateway.cli import check, demo, explain, monitor, run, send, sim
+from vigateway.cli import check, demo, explain, monitor, replay, run, send, sim
 from vigateway.errors import VigatewayError
 
-_SUBCOMMANDS = (run, demo, send, monitor, check, sim, explain)
+_SUBCOMMANDS = (run, demo, send, monitor, check, sim, explain, replay)
 
 
 def build_parser() -> argparse.ArgumentParser:

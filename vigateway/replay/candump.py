@@ -31,7 +31,7 @@ from vigateway.replay.frames import RX, TX, BadLine, FrameBatch, empty_batch
 CAN_ERR_FLAG = 0x20000000
 CAN_EFF_MASK = 0x1FFFFFFF
 FD_LENGTHS = frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64})
-CHUNK_BYTES = 1 << 24
+CHUNK_BYTES = 1 << 23
 
 _HEX = np.full(256, 255, np.uint8)
 for _i, _c in enumerate(b"0123456789abcdef"):
@@ -54,16 +54,23 @@ OnBad = Callable[[BadLine], None]
 
 
 def read_candump(
-    path: str | Path, *, on_bad: OnBad | None = None, chunk_bytes: int = CHUNK_BYTES
+    path: str | Path,
+    *,
+    on_bad: OnBad | None = None,
+    on_progress: Callable[[int], None] | None = None,
+    chunk_bytes: int = CHUNK_BYTES,
 ) -> Iterator[FrameBatch]:
-    """The frames of a candump log, a chunk at a time (memory stays flat)."""
+    """The frames of a candump log, a chunk at a time (memory stays flat).
+
+    ``on_progress`` hears how many bytes of the file (compressed, for .gz) each chunk took.
+    """
     p = Path(path)
     try:
         f = gzip.open(p, "rb") if p.suffix == ".gz" else open(p, "rb")  # noqa: SIM115
     except OSError as err:
         raise LogError(f"{p}: cannot read: {err.strerror or err}") from err
     try:
-        yield from _chunks(f, p, on_bad or (lambda bad: None), chunk_bytes)
+        yield from _chunks(f, p, on_bad or (lambda bad: None), on_progress, chunk_bytes)
     finally:
         f.close()
 
@@ -72,7 +79,13 @@ class _Readable(Protocol):
     def read(self, size: int = -1, /) -> bytes: ...
 
 
-def _chunks(f: _Readable, path: Path, on_bad: OnBad, chunk_bytes: int) -> Iterator[FrameBatch]:
+def _chunks(
+    f: _Readable,
+    path: Path,
+    on_bad: OnBad,
+    on_progress: Callable[[int], None] | None,
+    chunk_bytes: int,
+) -> Iterator[FrameBatch]:
     carry = b""
     line_base = 1
     first = True
@@ -82,6 +95,8 @@ def _chunks(f: _Readable, path: Path, on_bad: OnBad, chunk_bytes: int) -> Iterat
         except (OSError, EOFError) as err:  # a truncated or corrupt .gz
             raise LogError(f"{path}: cannot read: {err}") from err
         final = not block
+        if on_progress is not None and block:
+            on_progress(len(block))
         data = carry + block
         if not final:
             cut = data.rfind(b"\n")
@@ -165,7 +180,8 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
     valid = np.zeros(n, np.bool_)
     names: list[str] = []
 
-    order = np.argsort(lengths, kind="stable")
+    # 16-bit keys sort by radix, in linear time (no line of a frame is that long).
+    order = np.argsort(np.minimum(lengths, 32767).astype(np.int16), kind="stable")
     sorted_lengths = lengths[order]
     cuts = np.flatnonzero(np.diff(sorted_lengths)) + 1
     for rows in np.split(order, cuts):
@@ -177,8 +193,12 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
             continue
         if len(rows) == n and n * (width + 1) == len(a) and (nl == starts + width).all():
             m = np.ascontiguousarray(a.reshape(n, width + 1)[:, :width].T)  # all lines alike
-        else:
-            m = a[np.arange(width)[:, None] + starts[rows]]
+        else:  # column by column: no index matrix as large as the chunk times eight
+            m = np.empty((width, len(rows)), np.uint8)
+            idx = starts[rows].copy()
+            for j in range(width):
+                np.take(a, idx, out=m[j])
+                idx += 1
         v = _hex_values(m)
         ok = _shape_ok(m, v, template)
         r = rows[ok]

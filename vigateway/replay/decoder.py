@@ -174,9 +174,12 @@ class Decoder:
         ids = batch.arbitration_id.astype(np.uint64)
         ids = np.where(batch.is_extended | (ids > 0x7FF), ids | np.uint64(_EXTENDED), ids)
         rows_all = np.flatnonzero(plain)
-        order = rows_all[np.argsort(ids[rows_all], kind="stable")]
-        sorted_ids = ids[order]
-        cuts = np.flatnonzero(np.diff(sorted_ids)) + 1
+        # Group the frames by id: the few distinct ids as small codes, sorted by radix.
+        distinct, codes = np.unique(ids[rows_all], return_inverse=True)
+        key = codes.astype(np.uint16) if len(distinct) < 2**16 else codes
+        perm = np.argsort(key, kind="stable")
+        order = rows_all[perm]
+        cuts = np.flatnonzero(np.diff(key[perm])) + 1
         out: list[Decoded] = []
         known = 0
         for rows in np.split(order, cuts) if len(order) else []:
@@ -239,7 +242,7 @@ class Decoder:
             try:
                 decoded = m.message.decode(data, decode_choices=False)
             except (cantools.database.DecodeError, ValueError, KeyError):
-                self.counts[f"error_{m.name}"] += 1
+                self.counts[f"refused_{m.name}"] += 1
                 continue
             assert isinstance(decoded, dict)  # noqa: S101 (not a container: decode_containers is off)
             kept.append(i)
