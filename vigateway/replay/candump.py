@@ -372,45 +372,26 @@ def _parse_line(  # noqa: PLR0911, PLR0912 (one return per reason a line is refu
             return "CAN FD data without its flags digit"
         body = body[1:]
         fd = True
-    elif body[:1] == b"R":
+    if not fd and body[:1] == b"R":
         remote = True
         dlc = body[1:]
         if dlc and not (len(dlc) == 1 and dlc.isdigit() and int(dlc) <= 8):
             return "a remote frame's length must be one digit 0-8"
         data = bytes(int(dlc) if dlc else 0)
-        return (
-            t,
-            channel.decode("ascii", "replace"),
-            ident,
-            extended,
-            remote,
-            error,
-            fd,
-            data,
-            _dir(flag),
-        )
-    elif b"_" in body:  # len8_dlc: 8 bytes and the raw DLC after an underscore
-        body, _, dlc = body.partition(b"_")
-        if len(body) != 16 or len(dlc) != 1 or _HEX[dlc[0]] > 15:
-            return "a raw DLC suffix needs 8 data bytes and one hex digit"
-    if not _HEXDATA.fullmatch(body):
-        return "the data must be pairs of hex digits"
-    data = bytes.fromhex(body.decode("ascii"))
-    if fd and len(data) not in FD_LENGTHS:
-        return f"{len(data)} bytes is not a CAN FD length"
-    if not fd and len(data) > 8:
-        return "more than 8 data bytes in a classic frame"
-    return (
-        t,
-        channel.decode("ascii", "replace"),
-        ident,
-        extended,
-        remote,
-        error,
-        fd,
-        data,
-        _dir(flag),
-    )
+    else:
+        if not fd and b"_" in body:  # len8_dlc: 8 bytes and the raw DLC after an underscore
+            body, _, dlc = body.partition(b"_")
+            if len(body) != 16 or len(dlc) != 1 or _HEX[dlc[0]] > 15:
+                return "a raw DLC suffix needs 8 data bytes and one hex digit"
+        if not _HEXDATA.fullmatch(body):
+            return "the data must be pairs of hex digits"
+        data = bytes.fromhex(body.decode("ascii"))
+        if fd and len(data) not in FD_LENGTHS:
+            return f"{len(data)} bytes is not a CAN FD length"
+        if not fd and len(data) > 8:
+            return "more than 8 data bytes in a classic frame"
+    channel_name = channel.decode("ascii", "replace")
+    return (t, channel_name, ident, extended, remote, error, fd, data, _dir(flag))
 
 
 def _dir(flag: bytes | None) -> int:

@@ -1,0 +1,110 @@
+"""The candump reader: every line shape, against python-can's reader where both read it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import can
+import pytest
+
+from vigateway.replay.candump import parse_chunk, read_candump
+from vigateway.replay.frames import RX, TX, BadLine
+
+LINES = [
+    "(1733000000.000100) can0 123#DEADBEEF",  # classic
+    "(1733000000.000200) can0 12345678#0102",  # extended
+    "(1733000000.000300) can0 123#",  # no data
+    "(1733000000.000400) can0 123#R",  # remote
+    "(1733000000.000500) can0 123#R5",  # remote with a length
+    "(1733000000.000600) can0 123##1" + "AA" * 12,  # CAN FD, 12 bytes
+    "(1733000000.000700) can0 20000080#0000000000000000",  # an error frame
+    "(1733000000.123456789) can0 123#01",  # nanoseconds: past 53 bits, the slow path
+    "(1733000000.000800) longchannelname0 123#01",  # a channel name longer than 8
+    "(1733000000.000900) can0 7FF#0102030405060708 T",  # a direction flag
+]
+
+
+def test_every_shape_as_python_can_reads_it(tmp_path: Path) -> None:
+    log = tmp_path / "shapes.log"
+    log.write_text("\n".join(LINES) + "\n")
+    ours = list(read_candump(log))
+    frames = [(b, i) for b in ours for i in range(len(b))]
+    theirs = list(can.CanutilsLogReader(str(log)))
+    assert len(frames) == len(theirs) == len(LINES)
+    for (b, i), m in zip(frames, theirs, strict=True):
+        assert b.t[i] == m.timestamp
+        assert bool(b.is_error[i]) == m.is_error_frame
+        if m.is_error_frame:
+            # python-can keeps no error class; ours keeps it in the id, as SocketCAN gives it.
+            assert int(b.arbitration_id[i]) == 0x80
+            continue
+        assert int(b.arbitration_id[i]) == m.arbitration_id
+        assert bool(b.is_extended[i]) == m.is_extended_id
+        assert bool(b.is_remote[i]) == m.is_remote_frame
+        assert bool(b.is_error[i]) == m.is_error_frame
+        assert bool(b.is_fd[i]) == m.is_fd
+        assert b.channels[b.channel[i]] == m.channel
+        if not m.is_remote_frame:
+            assert bytes(b.data[i, : b.length[i]]) == bytes(m.data)
+        else:
+            assert b.length[i] == m.dlc
+
+
+@pytest.mark.parametrize(
+    ("line", "reason"),
+    [
+        ("garbage", "not a candump line"),
+        ("(1733000000.0001) can0 12#01", "the id must have 3 or 8 hex digits"),
+        ("(1733000000.0001) can0 800#01", "a 3-digit id above 0x7FF"),
+        ("(1733000000.0001) can0 123#010", "the data must be pairs of hex digits"),
+        ("(1733000000.0001) can0 123#0102030405060708AA", "more than 8 data bytes"),
+        ("(1733000000.0001) can0 123##1" + "AA" * 9, "9 bytes is not a CAN FD length"),
+        ("(1733000000.0001) can0 123##", "CAN FD data without its flags digit"),
+        ("(1733000000.0001) can0 123#R9", "a remote frame's length must be one digit 0-8"),
+        ("(1733000000.0001) can0 123#01_9", "a raw DLC suffix needs 8 data bytes"),
+        ("(1733000000.0001) can0 123#0G", "the data must be pairs of hex digits"),
+    ],
+)
+def test_bad_lines_are_reported_with_their_number_and_reason(line: str, reason: str) -> None:
+    bad: list[BadLine] = []
+    good = "(1733000000.000100) can0 123#01"
+    batch, lines = parse_chunk(f"{good}\n{line}\n{good}\n".encode(), 10, bad.append)
+    assert lines == 3
+    assert len(batch) == 2
+    assert batch.line.tolist() == [10, 12]
+    assert len(bad) == 1
+    assert bad[0].line == 11
+    assert bad[0].reason.startswith(reason)
+
+
+def test_a_raw_dlc_suffix_keeps_the_eight_bytes() -> None:
+    batch, _ = parse_chunk(b"(1733000000.0001) can0 123#0102030405060708_9\n", 1, print)
+    assert bytes(batch.data[0, : batch.length[0]]) == bytes(range(1, 9))
+
+
+def test_direction_flags_and_mixed_lengths_in_one_chunk() -> None:
+    text = (
+        "(1733000000.000100) can0 123#01 R\n"
+        "(1733000000.000200) can0 123#0102 T\n"
+        "(1733000000.000300) can1 7FF#0102030405060708\n"
+        "(1733000000.000400) can0 123#01 R\n"
+    )
+    batch, _ = parse_chunk(text.encode(), 1, lambda bad: None)
+    assert batch.direction.tolist() == [RX, TX, 0, RX]
+    assert batch.length.tolist() == [1, 2, 8, 1]
+    assert [batch.channels[c] for c in batch.channel] == ["can0", "can0", "can1", "can0"]
+    assert batch.line.tolist() == [1, 2, 3, 4]  # log order, though parsed by length
+
+
+def test_chunks_split_at_line_ends_and_number_lines_across_them(tmp_path: Path) -> None:
+    log = tmp_path / "long.log"
+    lines = [f"(1733000000.{k:06d}) can0 123#{k % 256:02X}" for k in range(5000)]
+    lines[3000] = "broken"
+    log.write_text("\n".join(lines) + "\n")
+    bad: list[BadLine] = []
+    batches = list(read_candump(log, on_bad=bad.append, chunk_bytes=4096))
+    assert len(batches) > 10
+    assert sum(len(b) for b in batches) == 4999
+    assert [x.line for x in bad] == [3001]
+    data = [int(b.data[i, 0]) for b in batches for i in range(len(b))]
+    assert data == [k % 256 for k in range(5000) if k != 3000]
