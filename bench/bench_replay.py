@@ -28,6 +28,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from vigateway.cli.replay import decode_logs
 from vigateway.cli.replay_more import frames_of, play
 from vigateway.replay.candump import read_candump
 
@@ -115,10 +116,12 @@ def ours(log: Path, db_path: Path, out: Path, kind: str) -> tuple[float, float]:
 
     End to end: the interpreter's start and the DBC's loading count against us.
     """
+    # VmHWM: the peak of this process's own memory (ru_maxrss would carry the parent's peak
+    # over the fork and exec).
     probe = (
-        "import resource, sys; from vigateway.cli import main; status = main(sys.argv[1:]); "
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
-        "sys.exit(status)"
+        "import sys; from vigateway.cli import main; status = main(sys.argv[1:]); "
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
+        "print(hwm.split()[1], file=sys.stderr); sys.exit(status)"
     )
     command = [sys.executable, "-c", probe, "replay", "decode", str(log), "--dbc", str(db_path),
                "--out", str(out), "--format", kind, "--no-progress"]  # fmt: skip
@@ -129,10 +132,15 @@ def ours(log: Path, db_path: Path, out: Path, kind: str) -> tuple[float, float]:
 
 
 def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
-    """Ours and the naive pipeline, to Parquet and to JSONL, on one log."""
+    """Ours and the naive pipeline, to Parquet and to JSONL, on one log.
+
+    Both in this process with the DBC loaded beforehand: the decoding and writing only. The
+    command line's wall time, interpreter start and DBC load included, is given beside.
+    """
     db = cantools.database.load_file(str(db_path), strict=False)
-    ours_pq, _ = ours(log, db_path, tmp / "ours_pq", "parquet")
-    ours_jl, _ = ours(log, db_path, tmp / "ours.jsonl", "jsonl")
+    ours_pq = timed(lambda: decode_logs(read_candump(log), db, "parquet", tmp / "ours_pq"))
+    ours_jl = timed(lambda: decode_logs(read_candump(log), db, "jsonl", tmp / "ours.jsonl"))
+    cli_pq, _ = ours(log, db_path, tmp / "cli_pq", "parquet")
     naive_pq = timed(lambda: naive_parquet(log, db, tmp / "naive_pq"))
     naive_jl = timed(lambda: naive_jsonl(log, db, tmp / "naive.jsonl"))
     read_lines = timed(lambda: sum(1 for _ in log.open("rb")))
@@ -141,6 +149,7 @@ def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
     print(f"    ours  -> parquet {frames / ours_pq:12,.0f} frames/s  = {naive_pq / ours_pq:5.1f}x")
     print(f"    naive -> jsonl   {frames / naive_jl:12,.0f} frames/s")
     print(f"    ours  -> jsonl   {frames / ours_jl:12,.0f} frames/s  = {naive_jl / ours_jl:5.1f}x")
+    print(f"    vigateway replay decode -> parquet, wall time of the command: {cli_pq:.2f} s")
     print(f"    (reading the file's lines: {frames / read_lines:,.0f} lines/s)")
 
 

@@ -37,6 +37,9 @@ def main() -> int:
         "RSS growth under 5 MB": result.rss_end - result.rss_start < 5_000_000,
         "no TX cycle later than twice its period": result.worst_tx_lateness_ms
         < 2 * result.cycle_ms,
+        "never stopped (no spurious critical or stale)": not (
+            result.phases.get("stopping") or result.phases.get("holding")
+        ),
     }
     for goal, met in goals.items():
         print(f"{'met' if met else 'NOT MET'}: {goal}")

@@ -163,6 +163,9 @@ class BusReader:
         self._on_frame = on_frame
         self._on_error = on_error
         self._stopped = threading.Event()
+        self._lock = threading.Lock()
+        self._pending: list[can.Message] = []
+        self._scheduled = False
         self._fd: int | None = None
         self._thread: threading.Thread | None = None
 
@@ -201,16 +204,33 @@ class BusReader:
             self._on_error(err)
 
     def _run(self) -> None:
+        # Frames go to the loop in batches: one callback for whatever arrived since the last
+        # one ran, not one per frame (a busy bus would otherwise flood the loop's queue).
         while not self._stopped.is_set():
             try:
                 msg = self._bus.recv(0.1)
-            except Exception as err:
+            except Exception as err:  # any failure of the bus ends the reader
                 if not self._stopped.is_set():
                     with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
                         self._loop.call_soon_threadsafe(self._on_error, err)
                 return
-            if msg is not None and not self._stopped.is_set():
+            if msg is None or self._stopped.is_set():
+                continue
+            with self._lock:
+                self._pending.append(msg)
+                schedule = not self._scheduled
+                self._scheduled = True
+            if schedule:
                 try:
-                    self._loop.call_soon_threadsafe(self._on_frame, msg)
+                    self._loop.call_soon_threadsafe(self._deliver)
                 except RuntimeError:  # the loop closed
                     return
+
+    def _deliver(self) -> None:
+        with self._lock:
+            frames, self._pending = self._pending, []
+            self._scheduled = False
+        for frame in frames:
+            if self._stopped.is_set():
+                return
+            self._on_frame(frame)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import can
 
+from vigateway.bus import BusReader
 from vigateway.errors import BusError
 from vigateway.messages import ReportedMode
 from vigateway.platforms.integrity import CounterCheck, RollingCounter
@@ -193,14 +194,20 @@ class SimEcu:
 async def serve(bus: can.BusABC, ecu: SimEcu, stop: asyncio.Event, *, tick_ms: float = 5.0) -> None:
     """Run the ECU on ``bus`` until ``stop`` is set, on absolute monotonic deadlines."""
     loop = asyncio.get_running_loop()
-    reader = can.AsyncBufferedReader()
-    notifier = can.Notifier(bus, [reader], loop=loop)
+    inbox: list[can.Message] = []
+    failed: list[Exception] = []
+    reader = BusReader(bus, loop, inbox.append, failed.append)
+    reader.start()
     try:
         deadline = loop.time()
         while not stop.is_set():
+            if failed:
+                msg = f"simulated vehicle: receive failed: {failed[0]}"
+                raise BusError(msg) from failed[0]
             now_ns = time.monotonic_ns()
-            while not reader.buffer.empty():
-                ecu.receive(reader.buffer.get_nowait(), now_ns)
+            frames, inbox[:] = list(inbox), []
+            for frame in frames:
+                ecu.receive(frame, now_ns)
             ecu.step(now_ns)
             for frame in ecu.due_reports(now_ns):
                 try:
@@ -215,4 +222,4 @@ async def serve(bus: can.BusABC, ecu: SimEcu, stop: asyncio.Event, *, tick_ms: f
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), timeout=delay)
     finally:
-        notifier.stop()
+        reader.stop(join=True)
