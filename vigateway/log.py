@@ -11,9 +11,10 @@ import sys
 import structlog
 
 
-def configure(*, json: bool | None = None, level: int = logging.INFO) -> None:
-    """Set up structlog for the process."""
-    as_json = not sys.stdout.isatty() if json is None else json
+def configure(*, json: bool | None = None, level: int = logging.INFO, stderr: bool = False) -> None:
+    """Set up structlog for the process (on stdout, or on stderr when stdout carries data)."""
+    stream = sys.stderr if stderr else sys.stdout
+    as_json = not stream.isatty() if json is None else json
     renderer: structlog.types.Processor = (
         structlog.processors.JSONRenderer() if as_json else structlog.dev.ConsoleRenderer()
     )
@@ -24,7 +25,15 @@ def configure(*, json: bool | None = None, level: int = logging.INFO) -> None:
             renderer,
         ],
         wrapper_class=structlog.make_filtering_bound_logger(level),
-        # No file bound here: each logger writes to the sys.stdout of the moment it is made.
-        logger_factory=structlog.PrintLoggerFactory(),
+        # No file bound here: each logger writes to the sys.stdout (or stderr) of the moment it
+        # is made.
+        logger_factory=_StderrFactory() if stderr else structlog.PrintLoggerFactory(),
         cache_logger_on_first_use=False,
     )
+
+
+class _StderrFactory:
+    """structlog's print loggers on the sys.stderr of the moment."""
+
+    def __call__(self, *args: object) -> structlog.PrintLogger:
+        return structlog.PrintLogger(sys.stderr)

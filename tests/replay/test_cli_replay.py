@@ -254,3 +254,69 @@ def test_gateway_against_the_vehicle_side_of_a_log(
     assert all(math.isclose(r["velocity_mps"], 5.0) for r in odometry)
     err = capsys.readouterr().err
     assert "gateway at the end: phase waiting, critical [], stale []" in err
+
+
+HONDA_MAPPING = """
+# A read-only view of a 2019 Honda Civic (opendbc's DBC): enough to replay a recording.
+[platform]
+name = "honda_civic_readonly"
+dbc = "{dbc}"
+wheelbase_m = 2.7
+steering_ratio = 15.3
+
+[[rx]]
+message = "ENGINE_DATA"
+cycle_ms = 10
+counter = "COUNTER"
+signals.XMISSION_SPEED = {{ field = "odometry.velocity_mps", scale = 3.6 }}
+
+[[rx]]
+message = "STEERING_SENSORS"
+cycle_ms = 10
+counter = "COUNTER"
+[rx.signals.STEER_ANGLE]
+field = "odometry.front_wheel_angle_rad"
+steering_ratio = true
+degrees = true
+"""
+
+
+def _honda(tmp_path: Path) -> tuple[Path, Path]:
+    log = REALDATA / "candump_real" / "honda_civic_typeR_2019__candump-2023-01-19_131743.log"
+    dbc = REALDATA / "opendbc" / "cantools_patched"
+    dbc = dbc / "honda_civic_hatchback_ex_2017_can_generated.patched.dbc"
+    if not log.exists() or not dbc.exists():
+        pytest.skip("the shared real data (a Honda log and opendbc's DBC) is absent")
+    (tmp_path / "honda.toml").write_text(HONDA_MAPPING.format(dbc=dbc.as_posix()))
+    config = tmp_path / "honda_config.toml"
+    config.write_text(
+        '[platform]\nname = "dbc"\nmapping = "honda.toml"\n[watchdog]\nstartup_timeout_ms = 500\n'
+    )
+    return log, config
+
+
+def test_vi_and_gateway_on_a_real_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log, config = _honda(tmp_path)
+    assert main(["replay", "vi", str(log), "--config", str(config)]) == 0
+    records = _jsonl(capsys.readouterr().out)
+    odometry = [r for r in records if r["type"] == "vehicle_odometry"]
+    assert len(odometry) > 100
+    db = cantools.database.load_file(
+        str(
+            REALDATA
+            / "opendbc/cantools_patched/honda_civic_hatchback_ex_2017_can_generated.patched.dbc"
+        ),
+        strict=False,
+    )
+    engine = db.get_message_by_name("ENGINE_DATA")
+    speeds = {
+        round(float(engine.decode(bytes.fromhex(line.split("#")[1]))["XMISSION_SPEED"]) / 3.6, 6)
+        for line in log.read_text().splitlines()
+        if f" {engine.frame_id:03X}#" in line
+    }
+    assert {round(float(r["velocity_mps"]), 6) for r in odometry} <= speeds  # type: ignore[arg-type]
+    assert main(["replay", "gateway", str(log), "--config", str(config)]) == 0
+    out, err = capsys.readouterr()
+    reported = _jsonl(out)  # the logs went to stderr: stdout is the reports alone
+    assert any(r["type"] == "vehicle_odometry" for r in reported)
+    assert "gateway reported:" in err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import dataclasses
+import logging
 import math
 import sys
 import time
@@ -374,7 +375,10 @@ def _flatten(record: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def _gateway(args: argparse.Namespace) -> int:
+    from vigateway import log  # noqa: PLC0415
+
     config = load_config(args.config)
+    log.configure(level=logging.WARNING, stderr=True)  # stdout may carry the reports
     return asyncio.run(run_against_log(config, args))
 
 
