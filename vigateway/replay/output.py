@@ -28,7 +28,7 @@ from vigateway.replay.decoder import Decoded
 from vigateway.replay.frames import FrameBatch
 
 Format = Literal["jsonl", "csv", "parquet"]
-_FLUSH_ROWS = 1
+_FLUSH_ROWS = 300000
 
 
 class OutputError(VigatewayError):
@@ -110,8 +110,8 @@ class TableWriter:
         # parsed and decoded; at most a few batches wait, so memory stays bounded.
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replay-write")
         self._pending: deque[Future[None]] = deque()
-        # Each batch's tables go out together (a larger buffer was measured slower: its last
-        # write cannot overlap the parsing, and per-file costs dominate, not per row group).
+        # Tables wait until some 300,000 rows are buffered, then go out together, written in the
+        # writer thread: fewer row groups (their metadata stays in memory until the file closes).
         self._buffered: dict[str, list[pa.Table]] = {}
         self._buffered_rows = 0
 
