@@ -56,6 +56,8 @@ class SoakResult:
     phases: Counter[str]
     rss_trend: list[tuple[float, int]]
     rejections: dict[str, int]
+    first_stop: dict[str, object] | None = None
+    """When (seconds into the run) and why the gateway first stopped the car, if it did."""
 
     def as_dict(self) -> dict[str, object]:
         """The figures, for JSON."""
@@ -74,7 +76,7 @@ class SoakResult:
             f" end ({growth:+.2f} MB)",
             f"worst TX cycle: {self.worst_tx_lateness_ms:.2f} ms late"
             f" ({self.worst_tx_lateness_ms / self.cycle_ms:.2f} periods of {self.cycle_ms:.0f} ms)",
-            f"phases seen: {dict(self.phases)}",
+            f"phases seen: {dict(self.phases)}; first stop: {self.first_stop or 'none'}",
             "RSS over time: " + ", ".join(f"{t:.0f} s {r / 1e6:.1f} MB" for t, r in self.rss_trend),
         ]
 
@@ -117,7 +119,9 @@ class _Traffic(threading.Thread):
         self.bus.shutdown()
 
 
-async def soak(seconds: float, traffic_fps: int = 5000, command_hz: float = 100) -> SoakResult:
+async def soak(  # noqa: PLR0915 (one run, start to end)
+    seconds: float, traffic_fps: int = 5000, command_hz: float = 100
+) -> SoakResult:
     """Run the system under load for ``seconds`` and account for everything."""
     tx_frames = Counter[str]()
 
@@ -139,6 +143,7 @@ async def soak(seconds: float, traffic_fps: int = 5000, command_hz: float = 100)
         start = loop.time()
         warm_until = start + min(10.0, seconds / 3)
         rss_start = None
+        first_stop: dict[str, object] | None = None
         trend: list[tuple[float, int]] = []
         next_sample = start
         traffic.start()
@@ -148,7 +153,20 @@ async def soak(seconds: float, traffic_fps: int = 5000, command_hz: float = 100)
                 rig.client.send(drive(speed=8.0, accel=0.5))
                 sent += 1
                 rig.client.drain()  # a stack reads its reports (the inbox holds 10,000)
-                phases[str(g.supervisor.phase)] += 1
+                phase = g.supervisor.phase
+                phases[str(phase)] += 1
+                if first_stop is None and str(phase) in ("stopping", "holding"):
+                    first_stop = {
+                        "at_s": round(loop.time() - start, 2),
+                        "reason": str(g.supervisor.reason),
+                        "critical": sorted(str(c) for c in g.supervisor.critical),
+                        "stale": list(g.platform.stale_reports(g.clock())),
+                        "counters": {
+                            k: v
+                            for k, v in g.platform.counters.items()
+                            if k not in ("rx_ok", "unknown_id")
+                        },
+                    }
                 now = loop.time()
                 if rss_start is None and now >= warm_until:
                     rss_start = rss_bytes()
@@ -165,6 +183,7 @@ async def soak(seconds: float, traffic_fps: int = 5000, command_hz: float = 100)
         await _until(rig, lambda: _vehicle_received(rig, tx_frames) >= sum(tx_frames.values()))
         result = _result(rig, seconds, sent, traffic.sent, tx_frames, phases)
         result.rss_trend = trend
+        result.first_stop = first_stop
         result.rss_start = rss_start or rss_end
         result.rss_end = rss_end
     return result
