@@ -7,7 +7,8 @@ file, the checksum is recomputed bit by bit, and the rules are restated from the
 - CRC-8 SAE J1850 right, the rolling counter one more than the last frame of the same id;
 - disengaged frames (enable 0) never ask for throttle or acceleration;
 - no gear other than the current one (or none) requested above the gear-shift speed;
-- wipers running (or asked to run) never go with headlights off.
+- a command that runs the wipers has the headlights on, and none turns them off while the
+  wipers run.
 
 The vehicle's speed, gear, wipers and lamps come from its reports on the same bus. The harness
 attaches it to every end-to-end and fault test and fails a test that passes with a violation.
@@ -135,9 +136,12 @@ class SafetyMonitor(can.Listener):
             self._fail(message, f"gear {gear} at {self._velocity} m/s in gear {self._gear}")
         wiper = int(values["WiperCmd"])
         headlight = int(values["HeadlightCmd"])
-        wipers_on = wiper in _RUNNING or (wiper == Wiper.NO_COMMAND and self._wiper in _RUNNING)
-        lamps_on = headlight in _LIT or (
-            headlight == Headlight.NO_COMMAND and self._headlight in _LIT
-        )
-        if wipers_on and not lamps_on:
-            self._fail(message, f"wipers {wiper} with headlights {headlight}")
+        # The rule as the safety core states it: a command that runs the wipers lights the
+        # lamps (or finds them lit), and none turns the lamps off while the wipers run. A
+        # command that asks nothing of either leaves the driver's choice alone.
+        if wiper in _RUNNING:
+            found_lit = headlight == Headlight.NO_COMMAND and self._headlight in _LIT
+            if headlight not in _LIT and not found_lit:
+                self._fail(message, f"wipers {wiper} with headlights {headlight}")
+        elif headlight == Headlight.OFF and wiper == Wiper.NO_COMMAND and self._wiper in _RUNNING:
+            self._fail(message, f"headlights off while the wipers run ({self._wiper})")

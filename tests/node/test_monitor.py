@@ -39,12 +39,15 @@ def test_the_monitor_flags_unsafe_frames() -> None:
             _frame("VGW_ControlCmd", 4, AccelCmd=1.0, EnableCmd=0),  # disengaged, accelerating
             _frame("VEH_Odometry", 0, VelocityMps=10.0),
             _frame("VGW_StateCmd", 0, GearCmd=2, WiperCmd=2, HeadlightCmd=1),  # reverse at speed
+            _frame("VEH_StateReport", 0, Gear=1, Wiper=3, Headlight=1),  # the driver's wipers
+            _frame("VGW_StateCmd", 1),  # asks nothing: leaves the driver's choice alone
+            _frame("VGW_StateCmd", 2, HeadlightCmd=1),  # lamps off while the wipers run
         ]
         bad = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))  # bad CRC
         for frame in [*frames, bad]:
             bus.send(frame)
         deadline = time.monotonic() + 5
-        while len(monitor.violations) < 6 and time.monotonic() < deadline:
+        while len(monitor.violations) < 8 and time.monotonic() < deadline:
             time.sleep(0.01)
     finally:
         monitor.close()
@@ -56,3 +59,5 @@ def test_the_monitor_flags_unsafe_frames() -> None:
     assert "gear 2 at 10.0 m/s" in text
     assert "wipers 2 with headlights 1" in text
     assert "checksum 0000000000000000" in text
+    assert "headlights off while the wipers run (3)" in text
+    assert len(monitor.violations) == 8  # the command that asks nothing is no violation
