@@ -20,7 +20,9 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import can
 import cantools
@@ -61,17 +63,25 @@ def generate(path: Path, db: cantools.database.can.Database, frames: int, rate_h
             f.write("".join(lines))
 
 
-def naive_parquet(log: Path, db: cantools.database.can.Database, out: Path) -> int:
-    """python-can + cantools, frame by frame; rows per message; pyarrow at the end."""
-    rows: dict[str, list[dict[str, object]]] = defaultdict(list)
-    decoded = 0
+def naive_frames(
+    log: Path, db: cantools.database.can.Database
+) -> Iterator[tuple[can.Message, str, dict[str, Any]]]:
+    """python-can's reader and cantools' decode, frame by frame: the naive pipeline."""
     for msg in can.LogReader(str(log)):
         try:
             message = db.get_message_by_frame_id(msg.arbitration_id, msg.is_extended_id)
             values = message.decode(bytes(msg.data), decode_choices=False)
         except (KeyError, cantools.database.DecodeError):
             continue
-        rows[message.name].append({"timestamp": msg.timestamp, "channel": msg.channel, **values})
+        yield msg, message.name, values
+
+
+def naive_parquet(log: Path, db: cantools.database.can.Database, out: Path) -> int:
+    """The naive pipeline's rows per message, written with pyarrow at the end."""
+    rows: dict[str, list[dict[str, object]]] = defaultdict(list)
+    decoded = 0
+    for msg, name, values in naive_frames(log, db):
+        rows[name].append({"timestamp": msg.timestamp, "channel": msg.channel, **values})
         decoded += 1
     out.mkdir(exist_ok=True)
     for name, table_rows in rows.items():
@@ -87,17 +97,12 @@ def naive_parquet(log: Path, db: cantools.database.can.Database, out: Path) -> i
 
 
 def naive_jsonl(log: Path, db: cantools.database.can.Database, out: Path) -> int:
-    """python-can + cantools, frame by frame; one JSON line per frame."""
+    """The naive pipeline, one JSON line per frame."""
     decoded = 0
     with out.open("w") as f:
-        for msg in can.LogReader(str(log)):
-            try:
-                message = db.get_message_by_frame_id(msg.arbitration_id, msg.is_extended_id)
-                values = message.decode(bytes(msg.data), decode_choices=False)
-            except (KeyError, cantools.database.DecodeError):
-                continue
+        for msg, name, values in naive_frames(log, db):
             record = {"t": msg.timestamp, "channel": msg.channel, "id": msg.arbitration_id,
-                      "message": message.name, "signals": values}  # fmt: skip
+                      "message": name, "signals": values}  # fmt: skip
             f.write(json.dumps(record) + "\n")
             decoded += 1
     return decoded

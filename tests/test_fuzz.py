@@ -194,7 +194,6 @@ def _run(steps: list[tuple[Any, ...]]) -> None:  # noqa: PLR0915 (one loop over 
     clock = _Clock()
     channel = f"fuzz-{uuid.uuid4().hex}"
     bus = ManagedBus(lambda: can.Bus(interface="virtual", channel=channel))
-    platform_holder: list[DbcPlatform] = []
     monitor = SafetyMonitor(None, CONFIG, platform_dbc())
 
     def send(frame: can.Message) -> None:
@@ -203,7 +202,6 @@ def _run(steps: list[tuple[Any, ...]]) -> None:  # noqa: PLR0915 (one loop over 
 
     platform = build_platform(CONFIG, send)
     assert isinstance(platform, DbcPlatform)
-    platform_holder.append(platform)
     gateway = Gateway(CONFIG, bus, platform, clock=clock)
     replies = _Replies()
     last_counter: dict[int, int] = {}

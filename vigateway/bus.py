@@ -89,7 +89,6 @@ class ManagedBus:
         self.counts: Counter[str] = Counter()
         self.gone = False
         """The interface went away: reopen before sending or receiving again."""
-        self.reopened = 0
         self.bus = opener()
 
     @classmethod
@@ -134,7 +133,6 @@ class ManagedBus:
             self.bus.shutdown()
         self.bus = self._opener()
         self.gone = False
-        self.reopened += 1
         self.counts["bus_reopened"] += 1
 
     def shutdown(self) -> None:

@@ -20,6 +20,7 @@ import os
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
@@ -189,8 +190,7 @@ async def soak(  # noqa: PLR0915 (one run, start to end)
     return result
 
 
-async def _until(rig: Rig, condition: object, timeout: float = 30.0) -> None:
-    assert callable(condition)
+async def _until(rig: Rig, condition: Callable[[], bool], timeout: float = 30.0) -> None:
     end = time.monotonic() + timeout
     while not condition() and time.monotonic() < end:
         await asyncio.sleep(0.05)

@@ -188,6 +188,11 @@ def test_vi_gives_the_vehicle_interface_timeline(
     assert any("VEH_Odometry" in r["reports"] for r in stale)  # type: ignore[operator]
     assert stale[-1]["reports"] == []  # fresh again after the silence
     assert "vehicle_odometry" in err
+    assert main(["replay", "vi", str(log), "--config", str(config), "--format", "parquet"]) == 2
+    assert "--format parquet writes a directory: give --out DIR" in capsys.readouterr().err
+    tables = tmp_path / "vi"
+    assert main(["replay", "vi", str(log), "--config", str(config), "--out", str(tables)]) == 0
+    assert (tables / "vehicle_odometry.parquet").exists()
 
 
 def test_play_onto_a_bus_in_order_and_looped(

@@ -16,7 +16,7 @@ import difflib
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
@@ -198,6 +198,3 @@ def _summary(
     for key, n in sorted(counts.items()):
         if key.startswith(("short_", "refused_", "bad_")):
             print(f"  {key}: {n}", file=print_to)
-
-
-Progress = Callable[[int], None]

@@ -22,8 +22,8 @@ from vigateway.bus import BusSettings, ManagedBus, open_bus
 from vigateway.config import Config, load_config
 from vigateway.errors import BusError, ConfigError
 from vigateway.messages import VehicleOdometry, VehicleStateReport
-from vigateway.replay.candump import LogError
 from vigateway.replay.frames import FrameBatch
+from vigateway.replay.output import OutputError
 
 _FINE_S = 0.002  # the last bit before a deadline is spun, not slept (sleep wakes late)
 
@@ -315,9 +315,9 @@ class _RecordSink:
             try:
                 self._file: BinaryIO = open(out, "wb") if out else sys.stdout.buffer  # noqa: SIM115
             except OSError as err:
-                raise LogError(f"{out}: cannot write: {err.strerror or err}") from err
+                raise OutputError(f"{out}: cannot write: {err.strerror or err}") from err
         elif out is None:
-            raise LogError("--format parquet writes a directory: give --out DIR")
+            raise OutputError("--format parquet writes a directory: give --out DIR")
         else:
             out.mkdir(parents=True, exist_ok=True)
 
