@@ -23,7 +23,7 @@ import msgspec
 
 from vigateway import _toml
 from vigateway.errors import ConfigError
-from vigateway.platforms.base import ViFeature
+from vigateway.messages import ViFeature
 from vigateway.safety import (
     PROBLEMATIC_REPORTS,
     Limits,
@@ -115,6 +115,11 @@ class NodeSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """The clock of the stack's stamps (CLOCK_MONOTONIC or CLOCK_REALTIME, in ns)."""
     max_command_age_ms: Annotated[float, _range(1, 60_000)] = 500
     """Commands stamped longer ago than this are dropped ("old data is ignored")."""
+    max_command_future_ms: Annotated[float, _range(1, 10_000)] = 100
+    """Commands stamped further ahead of the gateway's clock than this are refused."""
+    startup_listen_ms: Annotated[float, _range(0, 10_000)] = 100
+    """Before its first frame the gateway listens this long (at least three cycles) and refuses
+    to start if another node already sends its command ids."""
     accel_filter_hz: Annotated[float, _range(0.01, 1000)] | None = None
     """Low-pass corner for the commanded acceleration (none: no filter)."""
     steer_filter_hz: Annotated[float, _range(0.01, 1000)] | None = None
@@ -143,6 +148,9 @@ class WatchdogSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, k
     """The first vehicle reports may take this long before they count as stale."""
     foreign_sender_hold_ms: Annotated[float, _range(1, 600_000)] = 1000
     """A frame with one of our command ids that we did not send: critical for this long."""
+    disengage_after_ms: Annotated[float, _range(1, 600_000)] = 5000
+    """Shutdown or a failed task: disengage at measured standstill, or this long after the
+    planned stop should have ended (the car is still moving: reported as an error)."""
 
 
 class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -161,6 +169,12 @@ class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     queue_size: Annotated[int, _range(1, 100_000)] = 64
     subscription_ttl_s: Annotated[float, _range(0.1, 3600)] = 10.0
     """A subscriber is dropped this long after its last datagram."""
+    max_senders: Annotated[int, _range(1, 100_000)] = 64
+    """Senders remembered at once (rate limits, reply encodings); more are refused."""
+    max_subscribers: Annotated[int, _range(1, 10_000)] = 16
+    """Subscribers at once; more subscriptions are refused."""
+    max_datagrams_per_turn: Annotated[int, _range(1, 10_000)] = 32
+    """Datagrams read per wake-up of a socket: a flood cannot hold the loop from the TX cycle."""
     key_file: str | None = None
     """Accept only datagrams signed with this key (HMAC-SHA256; the file mode must be 0600)."""
     auth_max_age_ms: Annotated[float, _range(1, 60_000)] = 1000

@@ -13,7 +13,19 @@ reports that are compared with one another must be stamped on one clock.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import IntEnum, StrEnum
+
+
+class ViFeature(StrEnum):
+    """Optional vehicle features; a platform declares which it supports."""
+
+    GEAR = "gear"
+    HEADLIGHTS = "headlights"
+    HORN = "horn"
+    WIPERS = "wipers"
+    HAND_BRAKE = "hand_brake"
+    HAZARD_LIGHTS = "hazard_lights"
+    TURN_INDICATORS = "turn_indicators"
 
 
 class Blinker(IntEnum):

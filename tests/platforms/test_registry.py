@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from vigateway.errors import ConfigError
+from vigateway.messages import ViFeature
 from vigateway.platforms.base import (
     PlatformInterface,
-    ViFeature,
     available_platforms,
     get_platform,
     register_platform,

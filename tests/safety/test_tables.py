@@ -136,9 +136,41 @@ def test_high_level_clamped(sm: SafetyStateMachine) -> None:
 
 
 def test_vcc_velocity_and_rear_wheel_clamped(sm: SafetyStateMachine) -> None:
+    sm.update(None, VehicleStateReport(gear=Gear.REVERSE))
     out = sm.compute_safe_commands(VCC(velocity_mps=-20.0, rear_wheel_angle_rad=0.5)).control
     assert out.velocity_mps == -5.0
     assert out.rear_wheel_angle_rad == 0.331
+
+
+# --- the sign of the target speed follows the gear (negative in reverse) --------------------
+@pytest.mark.parametrize(
+    ("gear", "speed", "sent"),
+    [
+        (Gear.DRIVE, 3.0, 3.0),
+        (Gear.DRIVE, -3.0, 0.0),
+        (Gear.LOW, -0.5, 0.0),
+        (Gear.LOW, 2.0, 2.0),
+        (Gear.REVERSE, -3.0, -3.0),
+        (Gear.REVERSE, 3.0, 0.0),
+        (Gear.REVERSE, 0.0, 0.0),
+        (Gear.NEUTRAL, -3.0, -3.0),
+        (Gear.PARK, 3.0, 3.0),
+    ],
+)
+def test_speed_sign_follows_the_gear(gear: Gear, speed: float, sent: float) -> None:
+    for make, read in (
+        (lambda v: VCC(velocity_mps=v), lambda c: c.velocity_mps),
+        (
+            lambda v: AckermannControlCommand(longitudinal=LongitudinalCommand(speed=v)),
+            lambda c: c.longitudinal.speed,
+        ),
+        (lambda v: HighLevelControlCommand(velocity_mps=v), lambda c: c.velocity_mps),
+    ):
+        sm = SafetyStateMachine(StateMachineConfig())
+        sm.update(VehicleOdometry(velocity_mps=2.0), VehicleStateReport(gear=gear))
+        out = sm.compute_safe_commands(make(speed)).control
+        assert read(out) == sent
+        assert (R.SPEED_AGAINST_GEAR in sm.reports()) == (sent != speed)
 
 
 # --- non-finite values ---------------------------------------------------------------------

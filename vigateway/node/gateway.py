@@ -32,8 +32,6 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import replace
-from typing import Any
 
 import can
 import msgspec
@@ -46,65 +44,32 @@ from vigateway.config import Config
 from vigateway.errors import BusError
 from vigateway.messages import (
     AckermannControlCommand,
-    AckermannLateralCommand,
-    Blinker,
     ControlCommand,
-    Gear,
-    HighLevelControlCommand,
-    LongitudinalCommand,
     Mode,
-    RawControlCommand,
     VehicleControlCommand,
     VehicleStateCommand,
+    ViFeature,
 )
 from vigateway.node.bushealth import BusHealth, BusHealthConfig
 from vigateway.node.ingest import LinkServer, Received
 from vigateway.node.sdnotify import SdNotify
-from vigateway.platforms.base import (
-    PlatformInterface,
-    PlatformStatus,
-    ViFeature,
-    tire_angle_for_curvature,
+from vigateway.platforms.base import PlatformInterface, PlatformStatus
+from vigateway.safety import SafetyStateMachine, StopConfig
+from vigateway.safety.intake import (
+    Intake,
+    IntakeConfig,
+    Message,
+    ModeChangeRequest,
+    RejectCode,
+    Rejected,
 )
-from vigateway.safety import (
-    LowPassFilter,
-    SafeCommands,
-    SafetyStateMachine,
-    SafetyViolation,
-    StopConfig,
-)
-from vigateway.safety.stop import StopCommand
+from vigateway.safety.state_machine import Finding
 from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
 
 _NS_PER_MS = 1_000_000
 _FINE_S = 0.001  # epoll wakes in whole milliseconds
 _FIGURES = 20_000  # latencies and TX lateness kept for the summary and the benchmarks
-_KINDS: dict[str, type] = {
-    "ackermann": AckermannControlCommand,
-    "basic": VehicleControlCommand,
-    "raw": RawControlCommand,
-    "high_level": HighLevelControlCommand,
-}
-
-
-def _state_features(state: VehicleStateCommand) -> set[ViFeature]:
-    """The optional features a state command uses."""
-    used: set[ViFeature] = set()
-    if state.gear != Gear.NO_COMMAND:
-        used.add(ViFeature.GEAR)
-    if state.blinker == Blinker.HAZARD:
-        used.add(ViFeature.HAZARD_LIGHTS)
-    elif state.blinker in (Blinker.LEFT, Blinker.RIGHT):
-        used.add(ViFeature.TURN_INDICATORS)
-    if state.headlight != 0:
-        used.add(ViFeature.HEADLIGHTS)
-    if state.wiper != 0:
-        used.add(ViFeature.WIPERS)
-    if state.horn:
-        used.add(ViFeature.HORN)
-    if state.hand_brake:
-        used.add(ViFeature.HAND_BRAKE)
-    return used
+_COUNTED = frozenset({RejectCode.OLD_DATA, RejectCode.OUT_OF_ORDER, RejectCode.FUTURE_STAMP})
 
 
 class Gateway:
@@ -137,14 +102,26 @@ class Gateway:
                 resume_requires_engage=wd.resume_requires_engage,
                 startup_timeout_ms=wd.startup_timeout_ms,
                 stop=StopConfig(wd.stop_decel_mps2, wd.stop_jerk_mps3, wd.hold_accel_mps2),
+                disengage_after_ms=wd.disengage_after_ms,
             ),
             clock(),
         )
         node = config.node
         self.kind = node.control_command
         self.features = config.features & platform.features()
-        self._accel_filter = LowPassFilter(node.accel_filter_hz) if node.accel_filter_hz else None
-        self._steer_filter = LowPassFilter(node.steer_filter_hz) if node.steer_filter_hz else None
+        self.intake = Intake(
+            IntakeConfig(
+                control_kind=node.control_command,
+                features=self.features,
+                max_age_ms=node.max_command_age_ms,
+                max_future_ms=node.max_command_future_ms,
+                accel_filter_hz=node.accel_filter_hz,
+                steer_filter_hz=node.steer_filter_hz,
+                high_level_gain_per_s=node.high_level_gain_per_s,
+                wheelbase_m=platform.wheelbase_m,
+            ),
+            self.sm,
+        )
         self.queue: asyncio.Queue[Received | None] = asyncio.Queue(config.link.queue_size)
         self.link = LinkServer(config.link, self.queue)
         if config.link.key_file is not None:
@@ -152,11 +129,6 @@ class Gateway:
                 load_key(config.link.key_file), config.link.auth_max_age_ms
             )
         self.counts: Counter[str] = Counter()
-        self.control: ControlCommand | None = None
-        self.state: VehicleStateCommand = VehicleStateCommand()
-        self._last_input: ControlCommand | None = None
-        self._newest_stamp_ns = -1
-        self._clock_offset_ns = time.time_ns() - time.monotonic_ns()
         self._bus_ok = True
         self._failed_cycles = 0
         self._rx_error: Exception | None = None
@@ -164,11 +136,14 @@ class Gateway:
         self._reopen_at_ns = 0
         self._reopen_backoff_ns = 0
         self._foreign_ns: int | None = None
+        self._foreign_ids: set[int] = set()
         b = config.bus
         self.bus_health = BusHealth(BusHealthConfig(b.error_passive_limit_ms, b.error_frames_per_s))
         self._sent_motion = Motion()
         self._seen: dict[str, int] = {}
         self._ready = False
+        self._tx_started = False
+        """Set when the first frame was sent: before it, a failure leaves the bus untouched."""
         self._done = asyncio.Event()
         self._tx_prompt = False
         self._tx_waiter: asyncio.Future[None] | None = None
@@ -182,37 +157,113 @@ class Gateway:
     # --- the task group ------------------------------------------------------------------------
 
     async def run(self, shutdown: asyncio.Event) -> None:
-        """Run until ``shutdown`` is set and the orderly stop is done, or a task fails."""
-        # Everything built so far lives as long as the gateway: keep it out of the collector's
-        # way, so that a full collection does not stall a cycle.
-        gc.freeze()
+        """Run until ``shutdown`` is set and the orderly stop is done, or a task fails.
+
+        Nothing goes on the bus before start-up has succeeded: the link's sockets are open and
+        the bus was heard for ``node.startup_listen_ms`` without another sender of our command
+        ids (else :class:`~vigateway.errors.BusError`, and the bus is left alone).
+        """
         try:
-            async with asyncio.TaskGroup() as tg:
-                tg.create_task(self._ingest(), name="ingest")
-                tg.create_task(self._safety(), name="safety")
-                tg.create_task(self._can(), name="can")
-                tg.create_task(self._watchdog(shutdown), name="watchdog")
-        except BaseException:
-            self._last_attempt()
-            raise
+            await self.link.start()
+            host, port = self.link.udp_address or ("", 0)
+            self.log.info("link_listening", udp=f"{host}:{port}", unix=self.config.link.unix_path)
+            await self._listen_first()
+            # Everything built so far lives as long as the gateway: keep it out of the
+            # collector's way, so that a full collection does not stall a cycle.
+            gc.freeze()
+            try:
+                async with asyncio.TaskGroup() as tg:
+                    tg.create_task(self._ingest(), name="ingest")
+                    tg.create_task(self._safety(), name="safety")
+                    tg.create_task(self._can(), name="can")
+                    tg.create_task(self._watchdog(shutdown), name="watchdog")
+            except BaseException as err:
+                await self._last_resort(err)
+                raise
         finally:
+            self._stop_reader()
+            if self._expiry is not None:
+                self._expiry.cancel()
             self.link.close()
             self.notify.close()
 
-    def _last_attempt(self) -> None:
-        """After a crash: try once to leave the vehicle disengaged."""
+    async def _listen_first(self) -> None:
+        """Hear the bus before sending: another gateway may already drive this vehicle."""
+        loop = asyncio.get_running_loop()
+        self._start_reader(loop)
+        listen_s = max(self.config.node.startup_listen_ms, 3 * self.config.node.cycle_time_ms)
+        await asyncio.sleep(listen_s / 1000)
+        if self._foreign_ns is not None:
+            ids = ", ".join(f"0x{i:X}" for i in sorted(self._foreign_ids))
+            msg = (
+                f"frames with this gateway's command ids ({ids}) are already on the bus: "
+                "another node drives this vehicle; not starting"
+            )
+            raise BusError(msg)
+        self._foreign_ids.clear()
+
+    async def _last_resort(self, err: BaseException) -> None:
+        """A task failed (or the gateway was cancelled): stop the car, then hand it back.
+
+        The TX cycle goes on here, playing the smooth stop from the last measured speed with
+        hazards on, until measured standstill or the stop's bound; then the vehicle is
+        disengaged. Nothing here may hide the error that ended the gateway.
+        """
         self._done.set()
-        # Nothing here may hide the error that ended the gateway.
+        if not self._tx_started:
+            with contextlib.suppress(Exception):
+                self.log.error("gateway_failed", action="none: nothing was sent", error=repr(err))
+            return
+        action = "disengaged at standstill"
+        cancelled = False
+        try:
+            if self.platform.engaged and not self.supervisor.may_disengage(
+                self.clock(), self.sm.odometry.velocity_mps
+            ):
+                with contextlib.suppress(Exception):
+                    self.log.error("gateway_failed", action="safe stop", error=repr(err))
+                self.supervisor.stop(StopReason.GATEWAY_ERROR, self.clock(), self._sent_motion)
+                action, cancelled = await self._play_stop()
+        except Exception:
+            action = "disengaged: the stop could not be played"
         status: object = "failed"
         with contextlib.suppress(Exception):
-            status = str(self.platform.send_disengaged())
+            self.platform.handle_mode_change_request(Mode.MANUAL)
+        for _ in range(3):
+            with contextlib.suppress(Exception):
+                status = str(self.platform.send_disengaged())
+            try:
+                await asyncio.sleep(self.config.node.cycle_time_ms / 1000)
+            except asyncio.CancelledError:
+                cancelled = True
         with contextlib.suppress(Exception):
-            self.log.error("gateway_failed", action="disengaged frames", status=status)
+            self.log.error("gateway_failed", action=action, status=status, cancelled=cancelled)
+
+    async def _play_stop(self) -> tuple[str, bool]:
+        """The TX cycle of the last resort: returns what was done and whether it was cancelled."""
+        loop = asyncio.get_running_loop()
+        if self._reader is None:
+            self._start_reader(loop)
+        period_s = self.config.node.cycle_time_ms / 1000
+        failures = 0
+        cancelled = False
+        while not self.supervisor.may_disengage(self.clock(), self.sm.odometry.velocity_mps):
+            try:
+                self.tx_cycle()
+                failures = 0
+            except Exception:
+                failures += 1
+                if failures >= 3:
+                    return "disengaged: the stop frames could not be sent", cancelled
+            try:
+                await asyncio.sleep(period_s)
+            except asyncio.CancelledError:
+                cancelled = True
+        if self.supervisor.stop_overdue(self.clock()):
+            return "disengaged: still moving after the stop's bound", cancelled
+        return "disengaged at standstill", cancelled
 
     async def _ingest(self) -> None:
-        await self.link.start()
-        host, port = self.link.udp_address or ("", 0)
-        self.log.info("link_listening", udp=f"{host}:{port}", unix=self.config.link.unix_path)
         await self._done.wait()
 
     # --- safety task ---------------------------------------------------------------------------
@@ -241,14 +292,30 @@ class Gateway:
         self.link.reject(item.addr, item.transport, item.json, code, reason)
 
     def handle(self, item: Received) -> None:
-        """Act on one accepted message."""
-        msg = item.message
-        if isinstance(msg, wire.ModeChangeIn):
-            self._mode_change(Mode(msg.mode))
-        elif isinstance(msg, wire.StateIn):
-            self._state_command(item, msg)
-        else:
-            self._control_command(item, msg)
+        """Act on one message from the link: the intake admits it or says why not."""
+        offset = None
+        if self.config.node.stamp_clock == "realtime":
+            offset = time.time_ns() - time.monotonic_ns()  # of this moment: a clock step moves it
+        result = self.intake.accept(_model(item.message), item.arrived_ns, clock_offset_ns=offset)
+        self._publish_findings(self.intake.findings)
+        if isinstance(result, Rejected):
+            self._rejected(item, result)
+            return
+        if result.unstamped:
+            self.counts["unstamped"] += 1
+        if result.mode is not None:
+            self._mode_change(result.mode)
+        elif result.fresh:
+            self._fresh(item.arrived_ns)
+
+    def _rejected(self, item: Received, result: Rejected) -> None:
+        if result.code in _COUNTED:
+            self.counts[str(result.code)] += 1
+        self.reject(item, str(result.code), result.reason)
+        if result.code is RejectCode.SAFETY_VIOLATION:
+            self.counts["violations"] += 1
+            if self.config.node.on_violation_action == "stop":
+                self.supervisor.stop(StopReason.VIOLATION, self.clock(), self._sent_motion)
 
     def _mode_change(self, mode: Mode) -> None:
         self.platform.handle_mode_change_request(mode)
@@ -257,52 +324,23 @@ class Gateway:
         self.log.info("mode_change_request", mode=mode.name)
         self.publish_status()
 
-    def _state_command(self, item: Received, msg: wire.StateIn) -> None:
-        state = wire.to_message(msg)
-        assert isinstance(state, VehicleStateCommand)  # noqa: S101 (to_message of a StateIn)
-        missing = _state_features(state) - self.features
-        if missing:
-            names = ", ".join(sorted(missing))
-            self.reject(item, "feature_not_enabled", f"not enabled here: {names}")
-            return
-        # On the gateway's clock, like the reports it is checked against (transition timeouts).
-        state = replace(state, stamp_ns=self._stamp(state.stamp_ns, item.arrived_ns))
-        self._make_safe(item, self._last_input or _neutral(self.kind), state)
+    def _fresh(self, arrived_ns: int) -> None:
+        """A control command was admitted: the stack is alive, and it goes out soon."""
+        self.supervisor.command(arrived_ns)
+        self._pending_arrival_ns = arrived_ns
+        self._arm_expiry(arrived_ns)
+        if self.config.node.tx_on_command:
+            self._prompt_tx()
 
-    def _control_command(self, item: Received, msg: wire.Inbound) -> None:
-        expected = wire.CONTROL_TYPES[self.kind]
-        if not isinstance(msg, expected):
-            tag = expected.__struct_config__.tag
-            self.reject(item, "wrong_control_kind", f"this gateway takes {tag}")
-            return
-        command = wire.to_message(msg)
-        if not isinstance(
-            command,
-            VehicleControlCommand
-            | AckermannControlCommand
-            | RawControlCommand
-            | HighLevelControlCommand,
-        ):  # pragma: no cover - to_message maps every control message to its command
-            raise TypeError(command)
-        stamp = self._stamp(command.stamp_ns, item.arrived_ns)
-        max_age_ns = self.config.node.max_command_age_ms * _NS_PER_MS
-        if item.arrived_ns - stamp > max_age_ns:
-            self.counts["old_data"] += 1
-            self.reject(item, "old_data", "stamp older than max_command_age_ms")
-            return
-        if stamp < self._newest_stamp_ns:
-            self.counts["out_of_order"] += 1
-            self.reject(item, "out_of_order", "stamp older than the newest accepted")
-            return
-        self._newest_stamp_ns = stamp
-        command = replace(command, stamp_ns=stamp)
-        self._last_input = command
-        if self._make_safe(item, command, None):
-            self.supervisor.command(item.arrived_ns)
-            self._pending_arrival_ns = item.arrived_ns
-            self._arm_expiry(item.arrived_ns)
-            if self.config.node.tx_on_command:
-                self._prompt_tx()
+    @property
+    def control(self) -> ControlCommand | None:
+        """The latest safe control command."""
+        return self.intake.control
+
+    @property
+    def state(self) -> VehicleStateCommand:
+        """The latest safe state command."""
+        return self.intake.state
 
     def _arm_expiry(self, arrived_ns: int) -> None:
         """Check the command timeout the moment this command goes stale (besides every tick)."""
@@ -311,92 +349,14 @@ class Gateway:
         loop = asyncio.get_running_loop()
         timeout_ns = self.config.watchdog.command_timeout_ms * _NS_PER_MS
         delay_s = (arrived_ns + timeout_ns - self.clock()) / 1e9 + 0.0005
-        self._expiry = loop.call_later(max(0.0, delay_s), lambda: self._tick(self.clock()))
+        self._expiry = loop.call_later(max(0.0, delay_s), self._expired)
 
-    def _stamp(self, stamp_ns: int, arrived_ns: int) -> int:
-        if stamp_ns == 0:
-            self.counts["unstamped"] += 1
-            return arrived_ns
-        if self.config.node.stamp_clock == "realtime":
-            return stamp_ns - self._clock_offset_ns
-        return stamp_ns
+    def _expired(self) -> None:
+        if not self._done.is_set():
+            self._tick(self.clock())
 
-    def _make_safe(
-        self, item: Received, control: ControlCommand, state: VehicleStateCommand | None
-    ) -> bool:
-        """Run the safety state machine; keep its result unless a violation rejects it."""
-        control = self._filter(self._high_level(control))
-        try:
-            safe: SafeCommands[Any] = self.sm.compute_safe_commands(control, state)
-        except SafetyViolation as err:
-            self._publish_findings()
-            self.counts["violations"] += 1
-            self.reject(item, "safety_violation", ", ".join(err.reports))
-            if self.config.node.on_violation_action == "stop":
-                self.supervisor.stop(StopReason.VIOLATION, self.clock(), self._sent_motion)
-            return False
-        self._publish_findings()
-        self.control = safe.control
-        if safe.state is not None:
-            self.state = safe.state
-        return True
-
-    def _high_level(self, command: ControlCommand) -> ControlCommand:
-        """high_level: curvature -> tire angle (wheelbase), speed -> accel (a P controller)."""
-        if not isinstance(command, HighLevelControlCommand):
-            return command
-        limits = self.sm.config
-        speed, _ = limits.speed_limits.clamp(command.velocity_mps)
-        measured = self.sm.odometry.velocity_mps
-        accel, _ = limits.accel_limits.clamp(
-            self.config.node.high_level_gain_per_s * (speed - measured)
-        )
-        curvature, _ = limits.curvature_limits.clamp(command.curvature)
-        steer, _ = limits.front_wheel_limits.clamp(
-            tire_angle_for_curvature(curvature, self.platform.wheelbase_m)
-        )
-        return AckermannControlCommand(
-            stamp_ns=command.stamp_ns,
-            lateral=AckermannLateralCommand(command.stamp_ns, steer, 0.0),
-            longitudinal=LongitudinalCommand(command.stamp_ns, speed, accel, 0.0),
-        )
-
-    def _filter(self, command: ControlCommand) -> ControlCommand:
-        accel_f, steer_f = self._accel_filter, self._steer_filter
-        if accel_f is None and steer_f is None:
-            return command
-        stamp = command.stamp_ns
-        match command:
-            case AckermannControlCommand():
-                lat, lon = command.lateral, command.longitudinal
-                accel = accel_f.update(lon.acceleration, stamp) if accel_f else lon.acceleration
-                steer = (
-                    steer_f.update(lat.steering_tire_angle, stamp)
-                    if steer_f
-                    else lat.steering_tire_angle
-                )
-                return replace(
-                    command,
-                    lateral=replace(lat, steering_tire_angle=steer),
-                    longitudinal=replace(lon, acceleration=accel),
-                )
-            case VehicleControlCommand():
-                accel = (
-                    accel_f.update(command.long_accel_mps2, stamp)
-                    if accel_f
-                    else command.long_accel_mps2
-                )
-                steer = (
-                    steer_f.update(command.front_wheel_angle_rad, stamp)
-                    if steer_f
-                    else command.front_wheel_angle_rad
-                )
-                return replace(command, long_accel_mps2=accel, front_wheel_angle_rad=steer)
-            case _:
-                return command
-
-    def _publish_findings(self) -> None:
-        for f in self.sm.findings():
+    def _publish_findings(self, findings: tuple[Finding, ...]) -> None:
+        for f in findings:
             self.counts[f"report_{f.report}"] += 1
             self.link.publish(
                 {
@@ -412,7 +372,8 @@ class Gateway:
 
     async def _can(self) -> None:
         loop = asyncio.get_running_loop()
-        self._start_reader(loop)
+        if self._reader is None:
+            self._start_reader(loop)
         period_s = self.config.node.cycle_time_ms / 1000
         state_every = self._state_every()
         try:
@@ -547,13 +508,15 @@ class Gateway:
         phase = self._tick(now_ns)
         if phase in (Phase.STOPPING, Phase.HOLDING):
             stop = self.supervisor.stop_command(now_ns)
-            control, state_cmd = self._stop_commands(stop, now_ns)
+            hazard = ViFeature.HAZARD_LIGHTS in self.platform.features()
+            control, state_cmd = self.intake.stop_commands(stop, now_ns, hazard=hazard)
             state = True
         elif phase is Phase.ACTIVE and self.control is not None:
             control, state_cmd = self.control, self.state
         else:
-            control, state_cmd = _neutral(self.kind), VehicleStateCommand()
+            control, state_cmd = self.intake.neutral(), VehicleStateCommand()
         self._tx_prompt = False  # whatever is fresh goes out in this frame
+        self._tx_started = True
         status = self.platform.send_control_command(control)
         if state:
             self.platform.send_state_command(state_cmd)
@@ -573,36 +536,6 @@ class Gateway:
                 self._seen["watchdog_ping"] = now_ns
                 self.notify.watchdog()
 
-    def _stop_commands(
-        self, stop: StopCommand, now_ns: int
-    ) -> tuple[ControlCommand, VehicleStateCommand]:
-        hazard = ViFeature.HAZARD_LIGHTS in self.platform.features()
-        state = VehicleStateCommand(
-            stamp_ns=now_ns, blinker=Blinker.HAZARD if hazard else Blinker.NO_COMMAND
-        )
-        a, v, steer = stop.accel_mps2, stop.velocity_mps, stop.front_wheel_angle_rad
-        match self.kind:
-            case "basic":
-                return VehicleControlCommand(now_ns, a, v, steer, 0.0), state
-            case "raw":
-                brake_limits = self.sm.config.raw_brake_limits
-                full = -self.sm.config.accel_limits.min
-                brake = round(brake_limits.max * min(1.0, abs(a) / full))
-                steer_now = self._last_raw_steer()
-                return RawControlCommand(now_ns, 0, brake, steer_now, 0), state
-            case _:
-                return (
-                    AckermannControlCommand(
-                        now_ns,
-                        AckermannLateralCommand(now_ns, steer, 0.0),
-                        LongitudinalCommand(now_ns, v, a, stop.jerk_mps3),
-                    ),
-                    state,
-                )
-
-    def _last_raw_steer(self) -> int:
-        return self.control.front_steer if isinstance(self.control, RawControlCommand) else 0
-
     def on_frame(self, frame: can.Message) -> None:
         """A frame from the bus (in the loop thread)."""
         now_ns = self.clock()
@@ -618,6 +551,8 @@ class Gateway:
             return
         status = self.platform.update(frame, now_ns)
         if status is PlatformStatus.FOREIGN:
+            if len(self._foreign_ids) < 16:
+                self._foreign_ids.add(frame.arbitration_id)
             if not self._foreign(now_ns):
                 self.log.error(
                     "foreign_sender", id=f"0x{frame.arbitration_id:X}", action="safe stop"
@@ -643,12 +578,12 @@ class Gateway:
         if odometry is not None and self._seen.get("odometry") != odometry.received_ns:
             self._seen["odometry"] = odometry.received_ns
             self.sm.update(odometry.value, None)
-            self._publish_findings()
+            self._publish_findings(self.sm.findings())
             self.link.publish({"type": "vehicle_odometry", **_builtins(odometry.value)})
         if state is not None and self._seen.get("state") != state.received_ns:
             self._seen["state"] = state.received_ns
             self.sm.update(None, state.value)
-            self._publish_findings()
+            self._publish_findings(self.sm.findings())
             self.link.publish({"type": "vehicle_state_report", **_builtins(state.value)})
         if extras is not None and self._seen.get("extras") != extras.received_ns:
             self._seen["extras"] = extras.received_ns
@@ -715,16 +650,26 @@ class Gateway:
         await self._orderly_stop()
 
     async def _orderly_stop(self) -> None:
-        """SIGTERM/SIGINT: stop the car if it moves, then disengage, then end the tasks."""
+        """SIGTERM/SIGINT: stop the car if it moves, then disengage, then end the tasks.
+
+        From here on the intake refuses everything (an engage cannot undo the shutdown). The
+        vehicle is handed back at measured standstill, or at the stop's bound (an error).
+        """
+        self.intake.close()
         self.notify.stopping()
-        self.log.info("stopping", moving=abs(self.sm.odometry.velocity_mps) > 0.1)
-        if self.platform.engaged and abs(self.sm.odometry.velocity_mps) > 0.1:
-            self.supervisor.stop(StopReason.SHUTDOWN, self.clock(), self._sent_motion)
-            plan = self.supervisor.stop_plan
-            limit_s = (plan.duration_s if plan else 0.0) + 5.0
-            deadline = time.monotonic() + limit_s
-            while self.supervisor.phase is not Phase.HOLDING and time.monotonic() < deadline:
+        s = self.supervisor
+        moving = not s.may_disengage(self.clock(), self.sm.odometry.velocity_mps)
+        self.log.info("stopping", moving=moving)
+        if self.platform.engaged and moving:
+            s.stop(StopReason.SHUTDOWN, self.clock(), self._sent_motion)
+            while not s.may_disengage(self.clock(), self.sm.odometry.velocity_mps):
                 await asyncio.sleep(self.config.node.cycle_time_ms / 1000)
+            if s.stop_overdue(self.clock()):
+                self.log.error(
+                    "stop_bound_reached",
+                    velocity_mps=self.sm.odometry.velocity_mps,
+                    action="disengaged while moving",
+                )
         self.platform.handle_mode_change_request(Mode.MANUAL)
         await asyncio.sleep(3 * self.config.node.cycle_time_ms / 1000)  # disengaged frames out
         self.publish_status()
@@ -806,9 +751,13 @@ def _resolve(future: asyncio.Future[None]) -> None:
         future.set_result(None)
 
 
-def _neutral(kind: str) -> ControlCommand:
-    command: ControlCommand = _KINDS[kind]()
-    return command
+def _model(message: wire.Inbound) -> Message:
+    """The intake's value of a link message."""
+    if isinstance(message, wire.ModeChangeIn):
+        return ModeChangeRequest(Mode(message.mode))
+    model = wire.to_message(message)
+    assert isinstance(model, Message)  # noqa: S101 (the link queues commands and mode changes)
+    return model
 
 
 def _motion(control: ControlCommand, velocity_mps: float) -> Motion:

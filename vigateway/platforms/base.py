@@ -17,7 +17,6 @@ importing it by declaring an entry point in the group ``vigateway.platforms``::
 from __future__ import annotations
 
 import difflib
-import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ from vigateway.messages import (
     VehicleOdometry,
     VehicleStateCommand,
     VehicleStateReport,
+    ViFeature,
 )
 
 T = TypeVar("T")
@@ -62,18 +62,6 @@ class PlatformStatus(StrEnum):
     """A received frame with one of our own command ids: another node sends them."""
 
 
-class ViFeature(StrEnum):
-    """Optional vehicle features; a platform declares which it supports."""
-
-    GEAR = "gear"
-    HEADLIGHTS = "headlights"
-    HORN = "horn"
-    WIPERS = "wipers"
-    HAND_BRAKE = "hand_brake"
-    HAZARD_LIGHTS = "hazard_lights"
-    TURN_INDICATORS = "turn_indicators"
-
-
 @dataclass(frozen=True, slots=True)
 class Stamped(Generic[T]):
     """A value with the monotonic time [ns] at which the frame carrying it was received."""
@@ -96,11 +84,6 @@ class PlatformExtras:
     def fault(self) -> bool:
         """Whether any fault bit is set."""
         return any(self.faults.values())
-
-
-def tire_angle_for_curvature(curvature: float, wheelbase_m: float) -> float:
-    """The front tire angle of a path curvature [1/m] (kinematic bicycle: tan = L * k)."""
-    return math.atan(wheelbase_m * curvature)
 
 
 class PlatformInterface(ABC):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from vigateway.platforms.base import ViFeature, register_platform
+from vigateway.messages import ViFeature
+from vigateway.platforms.base import register_platform
 from vigateway.platforms.dbc import DbcPlatform, GenericDbcPlatform
 
 __all__ = ["GenericDbcPlatform", "RaptorPlatform", "ReferencePlatform"]

@@ -35,6 +35,7 @@ from vigateway.messages import (
     VehicleOdometry,
     VehicleStateCommand,
     VehicleStateReport,
+    ViFeature,
 )
 from vigateway.platforms.base import (
     FrameSender,
@@ -42,10 +43,8 @@ from vigateway.platforms.base import (
     PlatformInterface,
     PlatformStatus,
     Stamped,
-    ViFeature,
     package_file,
     register_platform,
-    tire_angle_for_curvature,
 )
 from vigateway.platforms.integrity import CounterCheck, RollingCounter
 from vigateway.platforms.mapping import (
@@ -57,6 +56,7 @@ from vigateway.platforms.mapping import (
     load_mapping,
 )
 from vigateway.safety import DbwState, DbwStateMachine
+from vigateway.safety.intake import tire_angle_for_curvature
 
 _NS_PER_MS = 1_000_000
 _FEATURE_FIELDS = {

@@ -2,7 +2,8 @@
 
 Both take the sample time as an argument (``stamp_ns``) and never read a clock, so the same
 sequence of samples always gives the same outputs. A sample whose stamp does not advance, or whose
-value is not finite, changes nothing.
+value is not finite, changes nothing. Both are total: any int stamp (however large or negative)
+and any float value leave them in a finite state, and their memory is bounded whatever the rate.
 """
 
 from __future__ import annotations
@@ -11,6 +12,9 @@ import math
 from collections import deque
 
 _NS_PER_S = 1_000_000_000
+_MAX_DT_NS = 3600 * _NS_PER_S  # a longer gap filters like an hour: alpha is 1 long before
+_MAX_HIGH = 1e100  # the high-pass part is capped before squaring: the energy stays finite
+_BUCKETS = 256  # samples closer than window / _BUCKETS share one energy entry
 
 
 def _finite_float(value: object) -> float | None:
@@ -69,10 +73,12 @@ class LowPassFilter:
             self._output = x
             self._stamp_ns = stamp_ns
             return x
-        dt_s = (stamp_ns - self._stamp_ns) / _NS_PER_S
-        if dt_s <= 0:
+        dt_ns = stamp_ns - self._stamp_ns
+        if dt_ns <= 0:
             return self._output
-        self._output += self.alpha(dt_s) * (x - self._output)
+        output = self._output + self.alpha(min(dt_ns, _MAX_DT_NS) / _NS_PER_S) * (x - self._output)
+        # Two samples of opposite sign near the float limits overflow the step: start over there.
+        self._output = output if math.isfinite(output) else x
         self._stamp_ns = stamp_ns
         return self._output
 
@@ -90,16 +96,26 @@ class HighFrequencyDetector:
     and divided by the whole window, is a mean square; the signal is flagged while that exceeds
     ``rms_threshold ** 2``. Dividing by the whole window (not by the span seen so far) means a
     single step decays out instead of being flagged at start-up, while a sustained oscillation
-    fills the window and is flagged.
+    fills the window and is flagged. Samples closer together than ``window_ms / 256`` share one
+    entry of the window, so the window holds at most 257 entries whatever the sample rate.
     """
 
-    __slots__ = ("_energy", "_flagged", "_lowpass", "_stamp_ns", "_threshold_sq", "_window_ns")
+    __slots__ = (
+        "_bucket_ns",
+        "_energy",
+        "_flagged",
+        "_lowpass",
+        "_stamp_ns",
+        "_threshold_sq",
+        "_window_ns",
+    )
 
     def __init__(self, cutoff_hz: float, window_ms: float, rms_threshold: float) -> None:
         _positive("window_ms", window_ms)
         _positive("rms_threshold", rms_threshold)
         self._lowpass = LowPassFilter(cutoff_hz)
-        self._window_ns = round(window_ms * 1_000_000)
+        self._window_ns = max(1, round(window_ms * 1_000_000))
+        self._bucket_ns = self._window_ns // _BUCKETS
         self._threshold_sq = rms_threshold * rms_threshold
         self._energy: deque[tuple[int, float]] = deque()
         self._stamp_ns: int | None = None
@@ -126,12 +142,18 @@ class HighFrequencyDetector:
         dt_ns = stamp_ns - self._stamp_ns
         if dt_ns <= 0:
             return self._flagged
-        high = x - self._lowpass.update(x, stamp_ns)
+        high = min(max(-_MAX_HIGH, x - self._lowpass.update(x, stamp_ns)), _MAX_HIGH)
         self._stamp_ns = stamp_ns
         # A gap longer than the window contributes one window at most.
-        self._energy.append((stamp_ns, high * high * min(dt_ns, self._window_ns) / _NS_PER_S))
-        while self._energy[0][0] <= stamp_ns - self._window_ns:
-            self._energy.popleft()
+        energy = high * high * min(dt_ns, self._window_ns) / _NS_PER_S
+        energy_ = self._energy
+        if energy_ and stamp_ns - energy_[-1][0] < self._bucket_ns:
+            first, before = energy_.pop()
+            energy_.append((first, before + energy))
+        else:
+            energy_.append((stamp_ns, energy))
+        while energy_[0][0] <= stamp_ns - self._window_ns:
+            energy_.popleft()
         self._flagged = self.mean_square() > self._threshold_sq
         return self._flagged
 

@@ -16,6 +16,10 @@ Ported from the Autoware.Auto vehicle interface (``SafetyStateMachine``), with i
 6. A state command whose effect is not reported within ``state_transition_timeout_ms`` raises
    STATE_TRANSITION_TIMEOUT once for that request; a satisfied request never does. Request and
    report stamps must be on one clock.
+7. The sign of a target speed follows the gear (Autoware's convention: negative in reverse). With
+   Drive or Low reported a negative target speed becomes 0, with Reverse reported a positive one
+   does (SPEED_AGAINST_GEAR): the vehicle brakes to a stop instead of driving the other way. The
+   automatic gear shift still sees the speed asked for.
 
 Unknown enum values in a state command become NO_COMMAND with BAD_STATE; unknown values in a
 report keep the last believed value of that field, with BAD_STATE. Near standstill the automatic
@@ -78,6 +82,7 @@ class StateMachineReport(StrEnum):
     HIGH_FREQUENCY_VELOCITY_REPORT = "high_frequency_velocity_report"
     HIGH_FREQUENCY_STEER_REPORT = "high_frequency_steer_report"
     STATE_TRANSITION_TIMEOUT = "state_transition_timeout"
+    SPEED_AGAINST_GEAR = "speed_against_gear"
 
 
 PROBLEMATIC_REPORTS: frozenset[StateMachineReport] = frozenset(
@@ -359,7 +364,9 @@ class SafetyStateMachine:
                 vcc = VehicleControlCommand(
                     stamp_ns=stamp,
                     long_accel_mps2=self._clamp("long_accel_mps2", control.long_accel_mps2),
-                    velocity_mps=self._clamp("velocity_mps", control.velocity_mps),
+                    velocity_mps=self._with_gear(
+                        "velocity_mps", self._clamp("velocity_mps", control.velocity_mps)
+                    ),
                     front_wheel_angle_rad=self._clamp(
                         "front_wheel_angle_rad", control.front_wheel_angle_rad
                     ),
@@ -389,11 +396,15 @@ class SafetyStateMachine:
                         jerk=self._clamp("jerk", lon.jerk),
                     ),
                 )
-                accel = ack.longitudinal.acceleration
+                accel, speed = ack.longitudinal.acceleration, ack.longitudinal.speed
                 self._check_command_frequency(stamp, accel, ack.lateral.steering_tire_angle)
                 # Direction comes from the target speed: a deceleration towards standstill
                 # (speed 0) never selects a gear.
-                shift = accel if accel * ack.longitudinal.speed > 0 else 0.0
+                shift = accel if accel * speed > 0 else 0.0
+                ack = replace(
+                    ack,
+                    longitudinal=replace(ack.longitudinal, speed=self._with_gear("speed", speed)),
+                )
                 return ack, shift
             case RawControlCommand():
                 raw = RawControlCommand(
@@ -415,9 +426,20 @@ class SafetyStateMachine:
                     (high.velocity_mps - self._odometry.velocity_mps) / self._config.time_step_s
                 )
                 shift = accel if accel * high.velocity_mps > 0 else 0.0
+                high = replace(
+                    high, velocity_mps=self._with_gear("velocity_mps", high.velocity_mps)
+                )
                 return high, shift
             case _:  # pragma: no cover - the type checker proves this unreachable
                 assert_never(control)
+
+    def _with_gear(self, name: str, speed: float) -> float:
+        """A target speed whose sign disagrees with the reported gear becomes 0."""
+        gear = self._state.gear
+        if (gear in _FORWARD and speed < 0) or (gear == Gear.REVERSE and speed > 0):
+            self._add(StateMachineReport.SPEED_AGAINST_GEAR, name, speed, 0.0)
+            return 0.0
+        return speed
 
     def _check_command_frequency(self, stamp_ns: int, accel: float, steer: float) -> None:
         if self._hf_accel.update(accel, stamp_ns):

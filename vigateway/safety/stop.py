@@ -28,6 +28,7 @@ from vigateway.messages import Blinker
 from vigateway.safety.filters import _finite_float
 
 _NS_PER_S = 1_000_000_000
+_MAX_T_NS = 10**18  # about 32 years: any later time is long after standstill
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,7 +91,7 @@ class SmoothStop:
 
     def at(self, now_ns: int) -> StopCommand:
         """The command at ``now_ns`` (times before the start count as the start)."""
-        t = max(0.0, (now_ns - self.start_ns) / _NS_PER_S)
+        t = max(0, min(now_ns - self.start_ns, _MAX_T_NS)) / _NS_PER_S
         a, s = self.accel_mps2, self.speed_mps
         for seg in self.segments:
             dt = min(t, seg.duration_s)

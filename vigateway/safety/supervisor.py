@@ -20,6 +20,11 @@ was disengaged) the engage is required whatever the setting. A shutdown stop nev
 Vehicle reports are not stale before the first of them arrived, until ``startup_timeout_ms``
 after the start. Pure: time comes in as ``now_ns``; the stop itself is
 :func:`~vigateway.safety.stop.plan_smooth_stop`.
+
+Handing the vehicle back (a shutdown, a failed gateway): :meth:`Supervisor.may_disengage` is
+true only at measured standstill (``|v| <= STANDSTILL_MPS``), or once the stop has run for its
+planned duration plus ``disengage_after_ms`` (the bound, reported as such by the caller). A
+planned profile that reached zero is not a stopped car.
 """
 
 from __future__ import annotations
@@ -27,9 +32,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+from vigateway.safety.filters import _finite_float
 from vigateway.safety.stop import SmoothStop, StopCommand, StopConfig, StopPhase, plan_smooth_stop
 
 _NS_PER_MS = 1_000_000
+_MAX_PLAN_S = 24 * 3600.0  # a plan longer than a day (an absurd measured speed) counts as a day
+STANDSTILL_MPS = 0.1
+"""A measured speed at or below this is standstill: the vehicle may be handed back."""
 
 
 class Phase(StrEnum):
@@ -51,8 +60,12 @@ class StopReason(StrEnum):
     """Frames with the gateway's own command ids that it did not send (a second sender)."""
     VIOLATION = "safety_violation"
     SHUTDOWN = "shutdown"
+    GATEWAY_ERROR = "gateway_error"
+    """A task of the gateway failed: the last-resort stop, then the process ends."""
 
 
+FINAL = frozenset({StopReason.SHUTDOWN, StopReason.GATEWAY_ERROR})
+"""Stops that never resume: the gateway is ending."""
 CRITICAL = frozenset({StopReason.STALE_VEHICLE, StopReason.BUS_ERROR, StopReason.FOREIGN_SENDER})
 
 
@@ -65,9 +78,11 @@ class SupervisorConfig:
     resume_requires_engage: bool = True
     startup_timeout_ms: float = 5000
     stop: StopConfig = field(default_factory=StopConfig)
+    disengage_after_ms: float = 5000
+    """A stop still not at measured standstill this long after its plan ended: hand back."""
 
     def __post_init__(self) -> None:
-        for name in ("command_timeout_ms", "startup_timeout_ms"):
+        for name in ("command_timeout_ms", "startup_timeout_ms", "disengage_after_ms"):
             if not getattr(self, name) > 0:
                 msg = f"SupervisorConfig.{name} must be > 0, got {getattr(self, name)!r}"
                 raise ValueError(msg)
@@ -92,6 +107,8 @@ class Supervisor:
         self.config = config
         self._start_ns = start_ns
         self._timeout_ns = round(config.command_timeout_ms * _NS_PER_MS)
+        self._startup_ns = round(config.startup_timeout_ms * _NS_PER_MS)
+        self._disengage_after_ns = round(config.disengage_after_ms * _NS_PER_MS)
         self.phase = Phase.WAITING
         self.reason: StopReason | None = None
         self.stop_plan: SmoothStop | None = None
@@ -141,7 +158,7 @@ class Supervisor:
             self._engaged_since_stop = False
             self._fresh = 0
             self._set(Phase.STOPPING)
-        if self.reason is not StopReason.SHUTDOWN:
+        if self.reason not in FINAL:
             self.reason = reason
 
     def tick(  # noqa: PLR0913 (the state of things, by keyword)
@@ -157,8 +174,8 @@ class Supervisor:
         """Take the state of things at ``now_ns``; return the phase to act on."""
         self._reports_seen = self._reports_seen or reports_seen
         self._conditions.clear()
-        started_ms = (now_ns - self._start_ns) / _NS_PER_MS
-        if stale_reports and (self._reports_seen or started_ms > self.config.startup_timeout_ms):
+        started_ns = now_ns - self._start_ns
+        if stale_reports and (self._reports_seen or started_ns > self._startup_ns):
             self._conditions.add(StopReason.STALE_VEHICLE)
         if not bus_ok:
             self._conditions.add(StopReason.BUS_ERROR)
@@ -180,7 +197,7 @@ class Supervisor:
         return self.phase
 
     def _may_resume(self, now_ns: int) -> bool:
-        if self.reason is StopReason.SHUTDOWN or self._conditions:
+        if self.reason in FINAL or self._conditions:
             return False
         last = self._last_command_ns
         if last is None or now_ns - last > self._timeout_ns:
@@ -189,6 +206,25 @@ class Supervisor:
             return False
         engage_needed = self.config.resume_requires_engage or self._must_engage
         return self._engaged_since_stop or not engage_needed
+
+    def may_disengage(self, now_ns: int, velocity_mps: float) -> bool:
+        """Whether the vehicle may be handed back now: measured standstill, or the stop's bound.
+
+        An unknown (non-finite) speed is not standstill.
+        """
+        v = _finite_float(velocity_mps)
+        if v is not None and abs(v) <= STANDSTILL_MPS:
+            return True
+        return self.stop_overdue(now_ns)
+
+    def stop_overdue(self, now_ns: int) -> bool:
+        """Whether a stop under way has run past its plan plus ``disengage_after_ms``."""
+        plan = self.stop_plan
+        if plan is None or self.phase not in (Phase.STOPPING, Phase.HOLDING):
+            return False
+        duration_s = plan.duration_s
+        planned_ns = round((duration_s if duration_s <= _MAX_PLAN_S else _MAX_PLAN_S) * 1e9)
+        return now_ns - plan.start_ns > planned_ns + self._disengage_after_ns
 
     def stop_command(self, now_ns: int) -> StopCommand:
         """The stop profile's command at ``now_ns`` (only while stopping or holding)."""
