@@ -23,7 +23,7 @@ def test_a_signed_datagram_verifies_to_its_message() -> None:
     data = sign(KEY, 1, b'{"type": "subscribe"}', stamp_ns=NOW)
     assert is_signed(data)
     assert len(data) == HEADER_BYTES + len(b'{"type": "subscribe"}')
-    assert verifier().verify(data, "a") == b'{"type": "subscribe"}'
+    assert verifier().verify(data) == b'{"type": "subscribe"}'
 
 
 @pytest.mark.parametrize(
@@ -39,26 +39,46 @@ def test_a_signed_datagram_verifies_to_its_message() -> None:
 )
 def test_bad_datagrams_are_refused(make: object, code: str) -> None:
     with pytest.raises(AuthError) as info:
-        verifier().verify(make(), "a")  # type: ignore[operator]
+        verifier().verify(make())  # type: ignore[operator]
     assert info.value.code == code
 
 
-def test_replays_and_old_sequences_are_refused_per_sender() -> None:
+def test_a_datagram_is_accepted_once_whoever_resends_it() -> None:
     v = verifier()
     first = sign(KEY, 10, b"{}", stamp_ns=NOW)
-    v.verify(first, "a")
-    with pytest.raises(AuthError, match="sequence 10 not above 10"):
-        v.verify(first, "a")
-    with pytest.raises(AuthError, match=r"sequence 9 not above 10"):
-        v.verify(sign(KEY, 9, b"{}", stamp_ns=NOW), "a")
-    v.verify(sign(KEY, 5, b"{}", stamp_ns=NOW), "b")  # another sender has its own sequence
+    v.verify(first)
+    for _ in range(50):  # the address it comes from is not part of the check
+        with pytest.raises(AuthError) as info:
+            v.verify(first)
+        assert info.value.code == "replay"
+    v.verify(sign(KEY, 9, b"{}", stamp_ns=NOW))  # another datagram (another signer's sequence)
+
+
+def test_accepted_macs_are_forgotten_once_their_stamps_are_too_old() -> None:
+    now = [NOW]
+    v = Verifier(KEY, max_age_ms=1000, clock=lambda: now[0])
+    for seq in range(100):
+        v.verify(sign(KEY, seq, b"{}", stamp_ns=NOW))
+    now[0] = NOW + 2_000_000_001  # two ages later: none of them could pass the age check
+    v.verify(sign(KEY, 1000, b"{}", stamp_ns=now[0]))
+    assert len(v._seen) == 1
+
+
+def test_the_replay_cache_is_bounded() -> None:
+    v = Verifier(KEY, max_age_ms=1000, clock=lambda: NOW, max_cached=3)
+    for seq in range(3):
+        v.verify(sign(KEY, seq, b"{}", stamp_ns=NOW))
+    with pytest.raises(AuthError) as info:
+        v.verify(sign(KEY, 3, b"{}", stamp_ns=NOW))
+    assert info.value.code == "replay_cache_full"
+    assert len(v._seen) == 3
 
 
 def test_the_signer_counts_up() -> None:
     signer = Signer(KEY)
     v = Verifier(KEY)
     for _ in range(3):
-        assert v.verify(signer(b"{}"), "a") == b"{}"
+        assert v.verify(signer(b"{}")) == b"{}"
 
 
 def test_key_file_mode_and_length(tmp_path: Path) -> None:

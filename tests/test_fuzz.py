@@ -45,6 +45,8 @@ CODES = {
     "oversize",
     "rate_limited",
     "busy",
+    "too_many_senders",
+    "too_many_subscribers",
 }
 TYPES = [
     "ackermann_control_command",

@@ -1,12 +1,16 @@
-"""Authenticated link datagrams: HMAC-SHA256, a strictly increasing sequence, a maximum age.
+"""Authenticated link datagrams: HMAC-SHA256, a maximum age, and each datagram accepted once.
 
 A signed datagram is the message (JSON or msgpack, as unsigned) behind a 52-byte header::
 
     b"VGA1" | seq: u64 | stamp_ns: u64 (CLOCK_REALTIME) | mac: 32 bytes | message
 
 ``mac = HMAC-SHA256(key, b"VGA1" | seq | stamp_ns | message)``. The gateway accepts a datagram
-only with a valid MAC, a sequence number above the last one accepted from that sender, and a
-stamp within the maximum age of its own clock. The key is a file that only its owner may read.
+only with a valid MAC and a stamp within the maximum age of its own clock, and only once: the
+MACs accepted within the last two maximum ages are remembered (whatever address a copy comes
+from: the source address of a datagram proves nothing), up to ``max_cached`` of them; when that
+many are live, further datagrams are refused (``replay_cache_full``) until the oldest age out.
+The sequence makes every datagram of a sender distinct (the signer counts up from the time).
+The key is a file that only its owner may read.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import hmac
 import stat
 import struct
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,14 +77,16 @@ def is_signed(data: bytes) -> bool:
 
 @dataclass
 class Verifier:
-    """Checks signed datagrams; remembers the last sequence number of each sender."""
+    """Checks signed datagrams; remembers the MACs it accepted within the age window."""
 
     key: bytes
     max_age_ms: float = 1000.0
     clock: Any = time.time_ns
-    _last_seq: dict[Any, int] = field(default_factory=dict)
+    max_cached: int = 100_000
+    _seen: OrderedDict[bytes, int] = field(default_factory=OrderedDict)
+    """Accepted MACs -> when they were accepted, oldest first."""
 
-    def verify(self, data: bytes, sender: object) -> bytes:
+    def verify(self, data: bytes) -> bytes:
         """The message inside a signed datagram, or AuthError."""
         if not is_signed(data):
             raise AuthError("auth_required", "this gateway takes signed datagrams only")
@@ -89,14 +96,22 @@ class Verifier:
         message = data[HEADER_BYTES:]
         if not hmac.compare_digest(mac, _mac(self.key, seq, stamp_ns, message)):
             raise AuthError("bad_mac", "the signature does not match")
-        if abs(self.clock() - stamp_ns) > self.max_age_ms * 1_000_000:
+        now_ns = self.clock()
+        max_age_ns = round(self.max_age_ms * 1_000_000)
+        if abs(now_ns - stamp_ns) > max_age_ns:
             raise AuthError(
                 "too_old", f"stamp outside {self.max_age_ms:g} ms of the gateway's clock"
             )
-        last = self._last_seq.get(sender)
-        if last is not None and seq <= last:
-            raise AuthError("replay", f"sequence {seq} not above {last}")
-        self._last_seq[sender] = seq
+        seen = self._seen
+        # A copy is refused while its stamp can still pass the age check: two ages cover both
+        # sides of the gateway's clock.
+        while seen and next(iter(seen.values())) < now_ns - 2 * max_age_ns:
+            seen.popitem(last=False)
+        if mac in seen:
+            raise AuthError("replay", "this datagram was accepted already")
+        if len(seen) >= self.max_cached:
+            raise AuthError("replay_cache_full", "too many signed datagrams within the age window")
+        seen[mac] = now_ns
         return message
 
 

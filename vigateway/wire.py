@@ -21,7 +21,7 @@ from vigateway import messages as m
 
 Finite = Annotated[float, msgspec.Meta(ge=-1e9, le=1e9)]
 Code = Annotated[int, msgspec.Meta(ge=0, le=255)]
-Stamp = Annotated[int, msgspec.Meta(ge=0)]
+Stamp = Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
 RawUnits = Annotated[int, msgspec.Meta(ge=-(2**31), le=2**31 - 1)]
 
 

@@ -128,6 +128,15 @@ class SafetyMonitor(can.Listener):
             self._fail(message, f"disengaged frame asks to go: {values}")
         if message.name == "VGW_StateCmd":
             self._check_state(message, values)
+        if message.name == "VGW_ControlCmd" and values["EnableCmd"] == 1:
+            self._check_direction(message, float(values["SpeedCmd"]))
+
+    def _check_direction(self, message: cantools.database.Message, speed: float) -> None:
+        """The target speed's sign agrees with the gear: negative in reverse only."""
+        lsb = message.get_signal_by_name("SpeedCmd").scale / 2
+        forward = self._gear in (Gear.DRIVE, Gear.LOW)
+        if (forward and speed < -lsb) or (self._gear == Gear.REVERSE and speed > lsb):
+            self._fail(message, f"target speed {speed} m/s in gear {self._gear}")
 
     def _check_state(self, message: cantools.database.Message, values: dict[str, object]) -> None:
         gear = int(values["GearCmd"])

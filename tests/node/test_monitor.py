@@ -42,12 +42,17 @@ def test_the_monitor_flags_unsafe_frames() -> None:
             _frame("VEH_StateReport", 0, Gear=1, Wiper=3, Headlight=1),  # the driver's wipers
             _frame("VGW_StateCmd", 1),  # asks nothing: leaves the driver's choice alone
             _frame("VGW_StateCmd", 2, HeadlightCmd=1),  # lamps off while the wipers run
+            _frame("VGW_ControlCmd", 5, SpeedCmd=-2.0, EnableCmd=1),  # backwards in Drive
+            _frame("VGW_ControlCmd", 6, SpeedCmd=-2.0, EnableCmd=0),  # disengaged: not a command
+            _frame("VEH_StateReport", 1, Gear=2, Wiper=3, Headlight=2),
+            _frame("VGW_ControlCmd", 7, SpeedCmd=2.0, EnableCmd=1),  # forwards in Reverse
+            _frame("VGW_ControlCmd", 8, SpeedCmd=-2.0, EnableCmd=1),  # fine
         ]
         bad = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))  # bad CRC
         for frame in [*frames, bad]:
             bus.send(frame)
         deadline = time.monotonic() + 5
-        while len(monitor.violations) < 8 and time.monotonic() < deadline:
+        while len(monitor.violations) < 10 and time.monotonic() < deadline:
             time.sleep(0.01)
     finally:
         monitor.close()
@@ -60,4 +65,6 @@ def test_the_monitor_flags_unsafe_frames() -> None:
     assert "wipers 2 with headlights 1" in text
     assert "checksum 0000000000000000" in text
     assert "headlights off while the wipers run (3)" in text
-    assert len(monitor.violations) == 8  # the command that asks nothing is no violation
+    assert "target speed -2.0 m/s in gear 1" in text
+    assert "target speed 2.0 m/s in gear 2" in text
+    assert len(monitor.violations) == 10  # the command that asks nothing is no violation

@@ -3,24 +3,39 @@
 Every datagram is checked before anything else happens: from a user not allowed on the Unix
 socket (``unix_allowed_uids``: the sender's uid as the kernel attests it, ``SCM_CREDENTIALS``,
 since ``SO_PEERCRED`` only serves connected sockets), too big (dropped before parsing), too
-fast for its sender, not a message (see :mod:`vigateway.wire`), or the queue to the safety task
-full: each gets an ``error`` reply with a code and a reason, is counted, and changes nothing.
+fast for its sender, not signed when a key is set (see :mod:`vigateway.auth`), not a message
+(see :mod:`vigateway.wire`), or the queue to the safety task full: each gets an ``error`` reply
+with a code and a reason, is counted, and changes nothing.
+
+Bounded by construction: a sender is remembered (its rate limit, its encoding, its
+subscription) only once one of its datagrams authenticated and decoded, and at most
+``max_senders`` at once (``too_many_senders``; idle ones are forgotten first); datagrams from
+senders not yet known share one rate limit; at most ``max_subscribers`` subscribe at once
+(``too_many_subscribers``). Each wake-up of a socket reads at most ``max_datagrams_per_turn``
+datagrams, so no rate of datagrams holds the loop from the TX cycle; what the kernel dropped
+for a full receive buffer is counted (``SO_RXQ_OVFL``: ``kernel_drops``).
+
 Accepted messages go to the safety task through a bounded queue. Any datagram from an address
 that subscribed renews its subscription; subscribers receive the reports and the status.
+
+The Unix socket's path is taken only when it is free or holds a dead socket (a regular file or
+a live gateway's socket there is an error), and removed at the end only while it is still ours.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import os
 import socket
+import stat
 import struct
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, cast
+from typing import Any, Protocol
 
 from vigateway import wire
 from vigateway.auth import HEADER_BYTES, AuthError, Verifier, is_signed
@@ -29,6 +44,9 @@ from vigateway.errors import LinkError
 
 Address = Any  # (host, port) for UDP, a path for a Unix socket
 _UCRED = struct.Struct("iII")  # struct ucred: pid, uid, gid
+_U32 = struct.Struct("I")
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux: the receive queue's drop count
+_IDLE_NS = 60 * 1_000_000_000  # a sender silent this long is forgotten (if not subscribed)
 
 
 class Transport(Protocol):
@@ -70,8 +88,13 @@ class LinkServer:
     settings: LinkSection
     queue: asyncio.Queue[Received | None]
     counts: Counter[str] = field(default_factory=Counter)
-    _senders: dict[Address, _Sender] = field(default_factory=dict)
+    _senders: OrderedDict[Address, _Sender] = field(default_factory=OrderedDict)
+    """Known senders, the least recently heard first."""
+    _subscribers: dict[Address, _Sender] = field(default_factory=dict)
+    _newcomers: _Sender = field(default_factory=lambda: _Sender(tokens=0.0, last_ns=0))
+    """The one rate limit of every datagram from a sender not known yet."""
     _transports: list[Transport] = field(default_factory=list)
+    _unix_id: tuple[int, int] | None = None
     udp_address: tuple[str, int] | None = None
     verifier: Verifier | None = None
     """Set: only signed datagrams are accepted (see :mod:`vigateway.auth`)."""
@@ -80,37 +103,49 @@ class LinkServer:
         """Open the UDP endpoint (and the Unix socket, if configured)."""
         loop = asyncio.get_running_loop()
         s = self.settings
+        self._newcomers = _Sender(tokens=self._burst(), last_ns=time.monotonic_ns())
+        udp = socket.socket(
+            socket.AF_INET6 if ":" in s.udp_host else socket.AF_INET, socket.SOCK_DGRAM
+        )
         try:
-            transport, _ = await loop.create_datagram_endpoint(
-                lambda: _Protocol(self), local_addr=(s.udp_host, s.udp_port)
-            )
-        except OSError as err:
-            msg = f"cannot listen on udp {s.udp_host}:{s.udp_port}: {err.strerror or err}"
+            udp.bind((s.udp_host, s.udp_port))
+        except (OSError, OverflowError) as err:
+            udp.close()
+            why = getattr(err, "strerror", None) or err
+            msg = f"cannot listen on udp {s.udp_host}:{s.udp_port}: {why}"
             raise LinkError(msg) from err
-        self._transports.append(transport)
-        self.udp_address = transport.get_extra_info("sockname")[:2]
+        self._transports.append(_Endpoint(udp, self, loop))
+        self.udp_address = udp.getsockname()[:2]
         if s.unix_path:
-            path = Path(s.unix_path)
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
-            sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-            try:
-                sock.bind(str(path))
-                os.chmod(path, 0o660)
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_PASSCRED, 1)
-            except OSError as err:
-                sock.close()
-                msg = f"cannot listen on unix socket {path}: {err.strerror or err}"
-                raise LinkError(msg) from err
-            self._transports.append(_UnixEndpoint(sock, self, loop))
+            self._transports.append(self._open_unix(Path(s.unix_path), loop))
+
+    def _open_unix(self, path: Path, loop: asyncio.AbstractEventLoop) -> _Endpoint:
+        _take_unix_path(path)
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        try:
+            sock.bind(str(path))
+            os.chmod(path, 0o660)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_PASSCRED, 1)
+            st = path.stat()
+        except OSError as err:
+            sock.close()
+            msg = f"cannot listen on unix socket {path}: {err.strerror or err}"
+            raise LinkError(msg) from err
+        self._unix_id = (st.st_dev, st.st_ino)
+        return _Endpoint(sock, self, loop, unix=True)
 
     def close(self) -> None:
-        """Close every endpoint."""
+        """Close every endpoint; remove the Unix socket if the path still holds ours."""
         for transport in self._transports:
             transport.close()
-        if self.settings.unix_path:
-            with contextlib.suppress(FileNotFoundError):
-                Path(self.settings.unix_path).unlink()
+        self._transports.clear()
+        if self.settings.unix_path and self._unix_id is not None:
+            path = Path(self.settings.unix_path)
+            with contextlib.suppress(OSError):
+                st = path.lstat()
+                if (st.st_dev, st.st_ino) == self._unix_id:
+                    path.unlink()
+            self._unix_id = None
 
     # --- inbound -------------------------------------------------------------------------------
 
@@ -124,21 +159,22 @@ class LinkServer:
         now_ns = time.monotonic_ns()
         self.counts["datagrams"] += 1
         json = wire.is_json(data[HEADER_BYTES:] if is_signed(data) else data)
-        refused = self._refusal(data, addr, transport=transport, uid=uid, now_ns=now_ns, json=json)
+        refused = self._refusal(data, addr, transport=transport, uid=uid, now_ns=now_ns)
         if refused is not None:
             return self.reject(addr, transport, json, *refused)
-        sender = self._senders[addr]
         try:
             if self.verifier is not None:
-                data = self.verifier.verify(data, addr)
+                data = self.verifier.verify(data)
             message = wire.decode(data)
         except (AuthError, wire.WireError) as err:
             return self.reject(addr, transport, json, err.code, err.reason)
+        sender = self._sender(addr, now_ns)
+        if sender is None:
+            return self.reject(addr, transport, json, "too_many_senders", "the link is full")
+        sender.json = json
+        sender.transport = transport
         if isinstance(message, wire.SubscribeIn):
-            ttl_ns = round(self.settings.subscription_ttl_s * 1e9)
-            sender.subscribed_until_ns = now_ns + ttl_ns
-            self.counts["subscribe"] += 1
-            return None
+            return self._subscribe(addr, sender, now_ns)
         try:
             self.queue.put_nowait(Received(message, addr, json, now_ns, transport))
         except asyncio.QueueFull:
@@ -146,7 +182,7 @@ class LinkServer:
         self.counts["accepted"] += 1
         return None
 
-    def _refusal(  # noqa: PLR0913 (one datagram and where it came from)
+    def _refusal(
         self,
         data: bytes,
         addr: Address,
@@ -154,30 +190,65 @@ class LinkServer:
         transport: Transport,
         uid: int | None,
         now_ns: int,
-        json: bool,
     ) -> tuple[str, str] | None:
         """Why a datagram is refused before it is parsed (code, reason), or None."""
         allowed = self.settings.unix_allowed_uids
-        if isinstance(transport, _UnixEndpoint) and allowed is not None and uid not in allowed:
+        if getattr(transport, "unix", False) and allowed is not None and uid not in allowed:
             return "peer_not_allowed", f"uid {uid}"
-        sender = self._sender(addr, now_ns, json, transport)
         if len(data) > self.settings.max_datagram_bytes:
             return "oversize", f"{len(data)} bytes"
-        if not self._take_token(sender, now_ns):
+        known = self._senders.get(addr)
+        if not self._take_token(known or self._newcomers, now_ns):
             return "rate_limited", "too many datagrams"
         return None
 
-    def _sender(self, addr: Address, now_ns: int, json: bool, transport: Transport) -> _Sender:
-        sender = self._senders.get(addr)
+    def _sender(self, addr: Address, now_ns: int) -> _Sender | None:
+        """The state of a sender whose datagram was good; None when the table is full."""
+        senders = self._senders
+        sender = senders.get(addr)
         if sender is None:
-            sender = _Sender(tokens=self._burst(), last_ns=now_ns)
-            self._senders[addr] = sender
-        sender.json = json
-        sender.transport = transport
+            self._forget_idle(now_ns)
+            if len(senders) >= self.settings.max_senders:
+                return None
+            sender = _Sender(tokens=self._burst() - 1, last_ns=now_ns)
+            senders[addr] = sender
+        else:
+            senders.move_to_end(addr)
         if sender.subscribed_until_ns > now_ns:
-            ttl_ns = round(self.settings.subscription_ttl_s * 1e9)
-            sender.subscribed_until_ns = now_ns + ttl_ns
+            sender.subscribed_until_ns = now_ns + self._ttl_ns()
         return sender
+
+    def _forget_idle(self, now_ns: int) -> None:
+        idle_ns = max(_IDLE_NS, self._ttl_ns())
+        senders = self._senders
+        while senders:
+            addr, oldest = next(iter(senders.items()))
+            if now_ns - oldest.last_ns <= idle_ns:
+                return
+            del senders[addr]
+            self._subscribers.pop(addr, None)
+
+    def _subscribe(self, addr: Address, sender: _Sender, now_ns: int) -> None:
+        subscribers = self._subscribers
+        if addr not in subscribers:
+            self._prune_subscribers(now_ns)
+            if len(subscribers) >= self.settings.max_subscribers:
+                assert sender.transport is not None  # noqa: S101 (set on every good datagram)
+                return self.reject(
+                    addr, sender.transport, sender.json, "too_many_subscribers", "the link is full"
+                )
+            subscribers[addr] = sender
+        sender.subscribed_until_ns = now_ns + self._ttl_ns()
+        self.counts["subscribe"] += 1
+        return None
+
+    def _prune_subscribers(self, now_ns: int) -> None:
+        gone = [a for a, s in self._subscribers.items() if s.subscribed_until_ns <= now_ns]
+        for addr in gone:
+            del self._subscribers[addr]
+
+    def _ttl_ns(self) -> int:
+        return round(self.settings.subscription_ttl_s * 1e9)
 
     def _burst(self) -> float:
         return max(10.0, self.settings.max_rate_hz / 10)
@@ -223,76 +294,107 @@ class LinkServer:
             self.counts["send_failed"] += 1
 
     def publish(self, obj: dict[str, object]) -> None:
-        """Send a report to every live subscriber."""
+        """Send a report to every live subscriber (at most ``max_subscribers``)."""
+        if not self._subscribers:
+            return
         now_ns = time.monotonic_ns()
-        for addr, sender in list(self._senders.items()):
+        for addr, sender in list(self._subscribers.items()):
             if sender.subscribed_until_ns <= now_ns:
-                if now_ns - sender.last_ns > 60 * 1_000_000_000:
-                    del self._senders[addr]  # forget long-gone senders
-                continue
-            if sender.transport is not None:
+                del self._subscribers[addr]
+            elif sender.transport is not None:
                 self.send(addr, sender.transport, obj, json=sender.json)
 
     @property
     def subscribers(self) -> int:
         """How many addresses receive reports now."""
         now_ns = time.monotonic_ns()
-        return sum(1 for s in self._senders.values() if s.subscribed_until_ns > now_ns)
+        return sum(1 for s in self._subscribers.values() if s.subscribed_until_ns > now_ns)
+
+    @property
+    def senders(self) -> int:
+        """How many senders are remembered now."""
+        return len(self._senders)
 
 
-class _Protocol(asyncio.DatagramProtocol):
-    def __init__(self, server: LinkServer) -> None:
-        self._server = server
-        self._transport: Transport | None = None
+def _take_unix_path(path: Path) -> None:
+    """Make ``path`` free for our socket, or say why it is not ours to take."""
+    try:
+        st = path.lstat()
+    except FileNotFoundError:
+        return
+    except OSError as err:
+        msg = f"cannot listen on unix socket {path}: {err.strerror or err}"
+        raise LinkError(msg) from err
+    if not stat.S_ISSOCK(st.st_mode):
+        msg = f"cannot listen on unix socket {path}: something that is not a socket is there"
+        raise LinkError(msg)
+    probe = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        probe.connect(str(path))
+    except OSError as err:
+        if err.errno != errno.ECONNREFUSED:
+            msg = f"cannot listen on unix socket {path}: {err.strerror or err}"
+            raise LinkError(msg) from err
+        path.unlink()  # a dead socket: a gateway before us did not remove it
+        return
+    finally:
+        probe.close()
+    msg = f"cannot listen on unix socket {path}: another process listens there"
+    raise LinkError(msg)
 
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        # A datagram endpoint's transport (the selector one is not a DatagramTransport subclass).
-        self._transport = cast("Transport", transport)
 
-    def datagram_received(self, data: bytes, addr: Address) -> None:
-        assert self._transport is not None  # noqa: S101 (connection_made came first)
-        self._server.received(data, addr, self._transport)
+class _Endpoint:
+    """A datagram socket on the loop, read with ``recvmsg``.
 
-    def error_received(self, exc: Exception) -> None:
-        # An ICMP "port unreachable" for a reply to a client that went away.
-        self._server.counts["send_failed"] += 1
-        del exc
-
-
-class _UnixEndpoint:
-    """The Unix datagram socket on the loop, read with ``recvmsg`` for the sender's credentials.
-
-    asyncio's datagram endpoint reads with ``recvfrom``, which drops them.
+    ``recvmsg`` brings the ancillary data asyncio's datagram endpoint drops: the sender's
+    credentials on the Unix socket, the kernel's drop count on both. At most
+    ``max_datagrams_per_turn`` datagrams are read per wake-up.
     """
 
     def __init__(
-        self, sock: socket.socket, server: LinkServer, loop: asyncio.AbstractEventLoop
+        self,
+        sock: socket.socket,
+        server: LinkServer,
+        loop: asyncio.AbstractEventLoop,
+        *,
+        unix: bool = False,
     ) -> None:
         sock.setblocking(False)  # noqa: FBT003 (the socket API)
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+        self.unix = unix
         self._sock = sock
         self._server = server
         self._loop = loop
-        self._ancillary = socket.CMSG_SPACE(_UCRED.size)
+        self._ancillary = socket.CMSG_SPACE(_U32.size) + (
+            socket.CMSG_SPACE(_UCRED.size) if unix else 0
+        )
         loop.add_reader(sock.fileno(), self._readable)
 
     def _readable(self) -> None:
-        size = self._server.settings.max_datagram_bytes + 1  # one more: oversize is seen
-        for _ in range(64):
+        server = self._server
+        size = server.settings.max_datagram_bytes + 1  # one more: oversize is seen
+        for _ in range(server.settings.max_datagrams_per_turn):
             try:
                 data, ancdata, _flags, addr = self._sock.recvmsg(size, self._ancillary)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
-                self._server.counts["receive_failed"] += 1
+                server.counts["receive_failed"] += 1
                 return
             uid = None
             for level, kind, payload in ancdata:
-                if level == socket.SOL_SOCKET and kind == socket.SCM_CREDENTIALS:
+                if level != socket.SOL_SOCKET:
+                    continue
+                if kind == socket.SCM_CREDENTIALS:
                     _pid, uid, _gid = _UCRED.unpack(payload[: _UCRED.size])
-            self._server.received(data, addr or None, self, uid)
+                elif kind == _SO_RXQ_OVFL and len(payload) >= _U32.size:
+                    (drops,) = _U32.unpack(payload[: _U32.size])
+                    server.counts["kernel_drops"] = max(server.counts["kernel_drops"], drops)
+            server.received(data, addr or None, self, uid)
 
     def sendto(self, data: bytes, addr: Address = None, /) -> None:
-        """Reply to a bound client (a full socket buffer drops the reply, counted)."""
+        """Reply to a client (a full socket buffer drops the reply, counted)."""
         try:
             self._sock.sendto(data, addr)
         except BlockingIOError:

@@ -92,7 +92,7 @@ async def local_system(
         yield LocalSystem(gateway, ecu, client, shutdown, channel, task)
     finally:
         shutdown.set()
-        with contextlib.suppress(Exception):
+        with contextlib.suppress(Exception, asyncio.CancelledError):  # a test cancelled it
             await asyncio.wait_for(task, 60)
         if client is not None:
             client.close()

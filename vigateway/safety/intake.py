@@ -359,6 +359,9 @@ class Intake:
             stamp_ns=now_ns, blinker=Blinker.HAZARD if hazard else Blinker.NO_COMMAND
         )
         a, v, steer = stop.accel_mps2, stop.velocity_mps, stop.front_wheel_angle_rad
+        gear = self.machine.state.gear
+        if (gear in (Gear.DRIVE, Gear.LOW) and v < 0) or (gear == Gear.REVERSE and v > 0):
+            v = 0.0  # rolling against the gear: the target is standstill, never the other way
         limits = self.machine.config
         match self.config.control_kind:
             case "basic":
