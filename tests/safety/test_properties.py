@@ -39,7 +39,12 @@ floats = st.one_of(
     st.sampled_from([math.nan, math.inf, -math.inf, -0.0, 0.0, 1e308, -1e308, 5e-324]),
 )
 ints = st.one_of(st.integers(), st.integers(-3, 20))
-stamps = st.integers(0, 10**12)
+# Stamps over the whole range: a wire or a caller may hand in any int.
+stamps = st.one_of(
+    st.integers(0, 10**12),
+    st.integers(),
+    st.sampled_from([0, -1, 2**63 - 1, 2**64, 10**400, -(10**400)]),
+)
 
 vcc = st.builds(VehicleControlCommand, stamps, floats, floats, floats, floats)
 ackermann = st.builds(
@@ -119,6 +124,21 @@ RUNNING = (Wiper.LOW, Wiper.HIGH)
 FORWARD = (Gear.DRIVE, Gear.LOW)
 
 
+def check_direction(out: object, gear: int) -> None:
+    """The target speed never points against the reported gear."""
+    match out:
+        case AckermannControlCommand():
+            speed = out.longitudinal.speed
+        case VehicleControlCommand() | HighLevelControlCommand():
+            speed = out.velocity_mps
+        case _:
+            return
+    if gear in FORWARD:
+        assert speed >= 0
+    if gear == Gear.REVERSE:
+        assert speed <= 0
+
+
 @settings(max_examples=400, suppress_health_check=[HealthCheck.too_slow])
 @given(steps)
 def test_any_sequence_is_made_safe(sequence: list[Command | Report]) -> None:
@@ -142,6 +162,7 @@ def test_any_sequence_is_made_safe(sequence: list[Command | Report]) -> None:
         out = sm.compute_safe_commands(step.control, step.state)  # type: ignore[type-var]
         assert type(out.control) is type(step.control)
         check_control(out.control)
+        check_direction(out.control, gear)
         for finding in sm.findings():
             assert finding.report in sm.reports()
         if out.state is None:

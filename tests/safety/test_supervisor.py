@@ -195,3 +195,65 @@ def test_the_stop_follows_its_config() -> None:
 def test_config_rejects(kwargs: dict[str, float], name: str) -> None:
     with pytest.raises(ValueError, match=name):
         SupervisorConfig(**kwargs)  # type: ignore[arg-type]
+
+
+# --- handing the vehicle back ------------------------------------------------------------------
+
+
+def test_the_vehicle_is_handed_back_at_measured_standstill_not_at_the_plans_end(
+    sup: Supervisor,
+) -> None:
+    sup.command(T0)
+    assert sup.may_disengage(T0, 0.1)  # not stopping: standstill is enough
+    assert not sup.may_disengage(T0, 0.11)
+    assert not sup.stop_overdue(T0 + 10**15)  # no stop under way
+    sup.stop(StopReason.SHUTDOWN, T0, MOVING)
+    plan = sup.stop_plan
+    assert plan is not None
+    end_ms = plan.duration_s * 1000
+    assert tick(sup, end_ms + 1) is Phase.HOLDING  # the plan reached zero ...
+    assert not sup.may_disengage(T0 + round((end_ms + 1) * MS), 0.84)  # ... the car did not
+    assert sup.may_disengage(T0 + round((end_ms + 1) * MS), -0.1)
+    assert not sup.may_disengage(T0 + round((end_ms + 1) * MS), float("nan"))  # unknown: moving
+
+
+def test_a_stop_that_never_reaches_standstill_ends_at_its_bound() -> None:
+    sup = Supervisor(SupervisorConfig(disengage_after_ms=3000), T0)
+    sup.command(T0)
+    sup.stop(StopReason.GATEWAY_ERROR, T0, MOVING)
+    plan = sup.stop_plan
+    assert plan is not None
+    bound_ms = plan.duration_s * 1000 + 3000
+    assert not sup.stop_overdue(T0 + round(bound_ms * MS))
+    assert sup.stop_overdue(T0 + round(bound_ms * MS) + 1)
+    assert sup.may_disengage(T0 + round(bound_ms * MS) + 1, 5.0)
+
+
+def test_an_absurd_speed_bounds_the_stop_by_a_day() -> None:
+    sup = Supervisor(SupervisorConfig(disengage_after_ms=1), T0)
+    sup.stop(StopReason.SHUTDOWN, T0, Motion(velocity_mps=1e300))
+    day_ns = 24 * 3600 * 10**9
+    assert not sup.stop_overdue(T0 + day_ns)
+    assert sup.stop_overdue(T0 + day_ns + MS + 1)
+
+
+@pytest.mark.parametrize("reason", [StopReason.SHUTDOWN, StopReason.GATEWAY_ERROR])
+def test_final_stops_never_resume_and_keep_their_reason(
+    sup: Supervisor, reason: StopReason
+) -> None:
+    sup.command(T0)
+    sup.stop(reason, T0, MOVING)
+    sup.stop(StopReason.STALE_COMMANDS, T0, MOVING)
+    assert sup.reason is reason
+    sup.engage()
+    t = fresh(sup, 10, 10)
+    assert tick(sup, t) in (Phase.STOPPING, Phase.HOLDING)
+    assert sup.reason is reason
+
+
+def test_stale_reports_before_the_first_report_wait_for_the_startup_timeout() -> None:
+    sup = Supervisor(SupervisorConfig(startup_timeout_ms=5000), T0)
+    sup.command(T0 + 4990 * MS)
+    assert tick(sup, 5000, stale_reports=True, reports_seen=False) is Phase.ACTIVE
+    assert tick(sup, 5000.001, stale_reports=True, reports_seen=False) is Phase.STOPPING
+    assert sup.reason is StopReason.STALE_VEHICLE
