@@ -124,6 +124,11 @@ accel_limits = { min = -4, max = 3, threshold = 0.5 }
         ),
         ("[safety]\nhf_window_ms = 50\n", "safety.hf_window_ms", "must be >= time_step_ms"),
         (
+            "[safety]\ngear_shift_velocity_threshold_mps = 1e300\n",
+            "safety.gear_shift_velocity_threshold_mps",
+            "must be at most 5",
+        ),
+        (
             "[safety]\non_violation = 'loud'\n",
             "safety.on_violation",
             "Invalid enum value 'loud' (allowed: 'warn', 'raise')",

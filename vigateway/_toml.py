@@ -18,6 +18,7 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin
 import msgspec
 
 from vigateway.errors import ConfigError
+from vigateway.files import read_small_file
 
 T = TypeVar("T")
 
@@ -137,16 +138,16 @@ def decode(data: bytes | str, root: type[T], path: str) -> T:
         raw = tomllib.loads(data.decode() if isinstance(data, bytes) else data)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"not valid TOML: {err}", path=path) from err
+    except RecursionError as err:
+        raise ConfigError("not valid TOML: nested too deeply", path=path) from err
     try:
         return msgspec.convert(raw, root)
     except msgspec.ValidationError as err:
         raise translate(err, root, path, raw) from err
+    except RecursionError as err:  # pragma: no cover - tomllib refuses such nesting first
+        raise ConfigError("nested too deeply", path=path) from err
 
 
 def read(path: Path, root: type[T]) -> T:
     """Read and decode a TOML file."""
-    try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise ConfigError(f"cannot read: {err.strerror or err}", path=str(path)) from err
-    return decode(data, root, str(path))
+    return decode(read_small_file(path), root, str(path))

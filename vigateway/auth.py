@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from vigateway.errors import ConfigError
+from vigateway.files import read_small_file
 
 MAGIC = b"VGA1"
 _HEADER = struct.Struct(">4sQQ32s")
@@ -46,9 +47,9 @@ def load_key(path: str | Path) -> bytes:
     p = Path(path)
     try:
         mode = p.stat().st_mode
-        key = p.read_bytes().strip()
     except OSError as err:
         raise ConfigError(f"cannot read: {err.strerror or err}", path=str(p)) from err
+    key = read_small_file(p, limit=4096).strip()
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         mode_text = f"{stat.S_IMODE(mode):o}"
         msg = f"the key file is readable by group or others (mode {mode_text}); chmod 600 it"

@@ -23,6 +23,7 @@ import msgspec
 
 from vigateway import _toml
 from vigateway.errors import ConfigError
+from vigateway.files import read_small_file
 from vigateway.messages import ViFeature
 from vigateway.safety import (
     PROBLEMATIC_REPORTS,
@@ -329,8 +330,4 @@ def _check_watchdog(raw: _File, machine: StateMachineConfig, path: str) -> None:
 def load_config(path: str | Path) -> Config:
     """Read and validate a configuration file."""
     name = str(path)
-    try:
-        data = Path(path).read_bytes()
-    except OSError as err:
-        raise ConfigError(f"cannot read: {err.strerror or err}", path=name) from err
-    return parse_config(data, name, base=Path(path).parent)
+    return parse_config(read_small_file(path), name, base=Path(path).parent)

@@ -31,6 +31,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _leaves(group: BaseExceptionGroup[BaseException]) -> list[BaseException]:
+    out: list[BaseException] = []
+    for err in group.exceptions:
+        out.extend(_leaves(err) if isinstance(err, BaseExceptionGroup) else [err])
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     parser = build_parser()
@@ -41,6 +48,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except BaseExceptionGroup as group:
+        # A task group ends with its tasks' errors: ours are one line each, anything else
+        # is a bug and shows its traceback.
+        ours, rest = group.split(VigatewayError)
+        if args.debug or ours is None or rest is not None:
+            raise
+        for leaf in _leaves(ours):
+            print(f"error: {leaf}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

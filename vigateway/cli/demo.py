@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import importlib.util
 import sys
 import time
 from collections import Counter
@@ -23,6 +24,7 @@ from typing import TextIO
 from vigateway import log
 from vigateway.config import Config, load_config, parse_config
 from vigateway.errors import ConfigError
+from vigateway.files import check_output_path
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
@@ -262,5 +264,12 @@ def _run(args: argparse.Namespace) -> int:
     if config.platform.name != "reference":
         msg = "the demo drives the simulated reference vehicle"
         raise ConfigError(msg, path=args.config, key="platform.name")
+    # Outputs are checked before the demo runs, not after it.
+    if args.record:
+        check_output_path(args.record, "--record")
+    if args.plot:
+        check_output_path(args.plot, "--plot")
+        if importlib.util.find_spec("matplotlib") is None:
+            raise ConfigError("--plot needs matplotlib: pip install 'vigateway[plot]'")
     log.configure(level=20 if args.log else 40)
     return asyncio.run(run_demo(config, sys.stdout, args.record, args.plot))

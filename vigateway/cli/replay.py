@@ -23,6 +23,7 @@ from typing import IO, TYPE_CHECKING, Any
 import cantools
 
 from vigateway.errors import DbcError
+from vigateway.files import check_regular
 from vigateway.replay.candump import LogError
 from vigateway.replay.frames import BadLine, FrameBatch
 
@@ -60,6 +61,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 def load_dbc(path: str) -> cantools.database.can.Database:
     """A DBC file (DbcError naming it when cantools cannot read it)."""
+    check_regular(path)
     try:
         db = cantools.database.load_file(path, strict=False)
     except (OSError, cantools.database.errors.Error, ValueError) as err:

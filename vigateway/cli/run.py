@@ -13,8 +13,10 @@ import msgspec
 
 from vigateway import log
 from vigateway.bus import BusSettings, ManagedBus, open_bus
+from vigateway.cli.options import port_number
 from vigateway.config import Config, load_config
 from vigateway.errors import ConfigError
+from vigateway.files import check_output_path
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
@@ -37,7 +39,9 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     parser = subparsers.add_parser("run", help="run the gateway")
     add_bus_arguments(parser)
     parser.add_argument("--record", metavar="PATH", help="write every frame as a candump -L log")
-    parser.add_argument("--port", type=int, help="UDP port of the command link (0: any free)")
+    parser.add_argument(
+        "--port", type=port_number, help="UDP port of the command link (0: any free)"
+    )
     parser.set_defaults(func=_run)
 
 
@@ -100,6 +104,8 @@ async def run_gateway(
 
 def _run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
+    if args.record:
+        check_output_path(args.record, "--record")
     if args.port is not None:
         link = msgspec.structs.replace(config.link, udp_port=args.port)
         config = dataclasses.replace(config, link=link)

@@ -20,6 +20,7 @@ import msgspec
 
 from vigateway import wire
 from vigateway.auth import load_key
+from vigateway.cli.options import port_number, positive_number
 from vigateway.client import GatewayClient
 from vigateway.errors import ConfigError
 
@@ -34,7 +35,7 @@ _CONTROL_TAGS = {
 def add_link_arguments(parser: argparse.ArgumentParser) -> None:
     """Where the gateway's command link is."""
     parser.add_argument("--host", default="127.0.0.1", help="gateway address (127.0.0.1)")
-    parser.add_argument("--port", type=int, default=47800, help="gateway UDP port (47800)")
+    parser.add_argument("--port", type=port_number, default=47800, help="gateway UDP port (47800)")
     parser.add_argument("--key-file", metavar="FILE", help="sign every datagram with this key")
 
 
@@ -42,8 +43,12 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
     """Register ``send``."""
     parser = subparsers.add_parser("send", help="send commands to a running gateway")
     add_link_arguments(parser)
-    parser.add_argument("--rate", type=float, default=50.0, help="messages per second (50)")
-    parser.add_argument("--duration", type=float, default=5.0, help="seconds to send for (5)")
+    parser.add_argument(
+        "--rate", type=positive_number, default=50.0, help="messages per second (50)"
+    )
+    parser.add_argument(
+        "--duration", type=positive_number, default=5.0, help="seconds to send for (5)"
+    )
     parser.add_argument("--script", metavar="JSONL", help="send these messages, in a loop")
     parser.add_argument("--speed", type=float, default=0.0, help="m/s")
     parser.add_argument("--accel", type=float, default=0.0, help="m/s2")

@@ -55,6 +55,7 @@ from cantools.database.can import Message, Signal
 
 from vigateway import _toml
 from vigateway.errors import ConfigError, DbcError
+from vigateway.files import check_regular
 from vigateway.messages import Blinker, Gear, Headlight, Mode, ReportedMode, Wiper
 from vigateway.platforms.integrity import CHECKSUMS, ChecksumKind
 
@@ -621,6 +622,7 @@ class _Loader:
 
 def load_dbc(path: Path) -> cantools.database.can.Database:
     """Load a DBC strictly; any problem is a DbcError naming the file."""
+    check_regular(path)
     try:
         db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except FileNotFoundError as err:

@@ -57,12 +57,32 @@ class Limits:
         return self.min <= value <= self.max
 
 
+_MAXIMA: dict[str, float] = {
+    # A value past these turns a rule off in all but name (a shift "at speed" above 1e300 m/s).
+    "gear_shift_velocity_threshold_mps": 5.0,
+    "time_step_ms": 10_000,
+    "timeout_accel_mps2": 20.0,
+    "state_transition_timeout_ms": 600_000,
+    "auto_gear_shift_accel_deadzone_mps2": 20.0,
+    "hf_cutoff_hz": 1_000,
+    "hf_window_ms": 60_000,
+    "hf_accel_command_rms_mps2": 100.0,
+    "hf_steer_command_rms_rad": 10.0,
+    "hf_velocity_report_rms_mps": 100.0,
+    "hf_steer_report_rms_rad": 10.0,
+}
+"""The largest value each scalar setting may take."""
+
+
 def _positive(name: str, value: float) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         msg = f"StateMachineConfig.{name} must be a number, got {value!r}"
         raise ValueError(msg)
     if not (math.isfinite(value) and value > 0):
         msg = f"StateMachineConfig.{name} must be finite and > 0, got {value!r}"
+        raise ValueError(msg)
+    if value > _MAXIMA[name]:
+        msg = f"StateMachineConfig.{name} must be at most {_MAXIMA[name]:g}, got {value!r}"
         raise ValueError(msg)
 
 

@@ -1,0 +1,30 @@
+"""Option types shared by the subcommands: argparse refuses a bad value with one line."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def port_number(text: str) -> int:
+    """A UDP port, 0-65535 (argparse type)."""
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        msg = f"not a port number (0-65535): {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return port
+
+
+def positive_number(text: str) -> float:
+    """A finite number > 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        msg = f"not a number > 0: {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return value
