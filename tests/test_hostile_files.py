@@ -48,7 +48,7 @@ def test_a_huge_file_is_refused(tmp_path: Path) -> None:
 
 
 def test_a_directory_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="not a regular file|cannot read"):
+    with pytest.raises(ConfigError, match=r"not a regular file|cannot read"):
         load_config(tmp_path)
 
 
