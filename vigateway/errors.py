@@ -31,3 +31,7 @@ class BusError(VigatewayError):
 
 class LinkError(VigatewayError):
     """The command link cannot listen where it was told to."""
+
+
+class OutputError(VigatewayError):
+    """An output (a file, a directory, stdout) cannot be written."""

@@ -12,7 +12,9 @@ Numpy, pyarrow and tqdm load only here.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
+import os
 import sys
 import time
 from collections import Counter
@@ -22,7 +24,7 @@ from typing import IO, TYPE_CHECKING, Any
 
 import cantools
 
-from vigateway.errors import DbcError
+from vigateway.errors import DbcError, OutputError
 from vigateway.files import check_regular
 from vigateway.replay.candump import LogError
 from vigateway.replay.frames import BadLine, FrameBatch
@@ -69,6 +71,17 @@ def load_dbc(path: str) -> cantools.database.can.Database:
     if not isinstance(db, cantools.database.can.Database):
         raise DbcError(f"{path}: not a CAN database")
     return db
+
+
+def check_not_an_input(out: Path | None, logs: list[str]) -> None:
+    """Refuse an output that is one of the inputs (it would be truncated before it is read)."""
+    if out is None or not out.exists():
+        return
+    for log in logs:
+        with contextlib.suppress(OSError):
+            if os.path.samefile(out, log):
+                msg = f"{out}: --out is one of the logs being read"
+                raise OutputError(msg)
 
 
 def _check_names(kind: str, wanted: list[str] | None, known: list[str]) -> set[str] | None:
@@ -128,6 +141,7 @@ def _decode(args: argparse.Namespace) -> int:
         "signal", args.signals, sorted({s.name for m in db.messages for s in m.signals})
     )
     out = Path(args.out) if args.out else None
+    check_not_an_input(out, args.logs)
     kind: Format = args.format or (
         "parquet" if out is not None and (out.is_dir() or not out.suffix) else "jsonl"
     )
@@ -170,8 +184,13 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
             for d in decoded:
                 per_message[d.message] += len(d.rows)
             sink.write(batch, decoded)
-    finally:
-        sink.close()
+    except BaseException as err:
+        if isinstance(err, LogError):
+            sink.close()  # the frames before a damaged part of a log are kept
+        else:
+            sink.abort()  # the first error is the one to report
+        raise
+    sink.close()
     return DecodeResult(decoder.counts, per_message, time.perf_counter() - started)
 
 

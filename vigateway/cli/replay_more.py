@@ -23,7 +23,7 @@ from vigateway.config import Config, load_config
 from vigateway.errors import BusError, ConfigError
 from vigateway.messages import VehicleOdometry, VehicleStateReport
 from vigateway.replay.frames import FrameBatch
-from vigateway.replay.output import OutputError
+from vigateway.errors import OutputError
 
 _FINE_S = 0.002  # the last bit before a deadline is spun, not slept (sleep wakes late)
 
@@ -283,10 +283,11 @@ def _plain(value: object) -> object:
 
 
 def _vi(args: argparse.Namespace) -> int:
-    from vigateway.cli.replay import Frames  # noqa: PLC0415
+    from vigateway.cli.replay import Frames, check_not_an_input  # noqa: PLC0415
 
     config = load_config(args.config)
     out = Path(args.out) if args.out else None
+    check_not_an_input(out, args.logs)
     kind = args.format or ("parquet" if out is not None and not out.suffix else "jsonl")
     frames = Frames(args.logs, strict=args.strict, progress=not args.no_progress)
     counts: Counter[str] = Counter()
@@ -384,11 +385,12 @@ def _gateway(args: argparse.Namespace) -> int:
 
 async def run_against_log(config: Config, args: argparse.Namespace) -> int:  # noqa: PLR0915
     """The gateway on a virtual bus; the log's vehicle side played onto it; its reports out."""
-    from vigateway.cli.replay import Frames  # noqa: PLC0415
+    from vigateway.cli.replay import Frames, check_not_an_input  # noqa: PLC0415
     from vigateway.client import GatewayClient  # noqa: PLC0415
     from vigateway.node.gateway import Gateway  # noqa: PLC0415
     from vigateway.platforms.factory import build_platform  # noqa: PLC0415
 
+    check_not_an_input(Path(args.out) if args.out else None, args.logs)
     channel = f"replay-{uuid.uuid4().hex[:12]}"
     link = msgspec.structs.replace(config.link, udp_port=0, unix_path=None)
     config = dataclasses.replace(config, link=link)

@@ -76,7 +76,7 @@ def read_candump(
 
 
 class _Readable(Protocol):
-    def read(self, size: int = -1, /) -> bytes: ...
+    def read1(self, size: int = -1, /) -> bytes: ...
 
 
 def _chunks(
@@ -89,12 +89,10 @@ def _chunks(
     carry = b""
     line_base = 1
     first = True
+    damage: Exception | None = None
     while True:
-        try:
-            block = f.read(chunk_bytes)
-        except (OSError, EOFError) as err:  # a truncated or corrupt .gz
-            raise LogError(f"{path}: cannot read: {err}") from err
-        final = not block
+        block, damage = _read(f, chunk_bytes)
+        final = not block or damage is not None
         if on_progress is not None and block:
             on_progress(len(block))
         data = carry + block
@@ -118,8 +116,31 @@ def _chunks(
         line_base += lines
         if len(batch):
             yield batch
+        if damage is not None:
+            # The frames before the damage are out; then the error, with where it was found.
+            msg = f"{path}: cannot read past line {line_base - 1}: {damage}"
+            raise LogError(msg) from damage
         if final:
             return
+
+
+def _read(f: _Readable, size: int) -> tuple[bytes, Exception | None]:
+    """Up to ``size`` bytes, and the error that stopped the read early (a damaged ``.gz``).
+
+    Read in pieces, so that what was decompressed before the damage is not lost with it.
+    """
+    parts: list[bytes] = []
+    got = 0
+    while got < size:
+        try:
+            part = f.read1(min(size - got, 1 << 20))
+        except (OSError, EOFError) as err:  # a truncated or corrupt .gz
+            return b"".join(parts), err
+        if not part:
+            break
+        parts.append(part)
+        got += len(part)
+    return b"".join(parts), None
 
 
 class _Template:

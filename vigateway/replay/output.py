@@ -10,6 +10,8 @@ there (and absent from that frame's JSON object). NaN (a float signal's bits) is
 
 from __future__ import annotations
 
+import contextlib
+import os
 import re
 import sys
 from collections import deque
@@ -23,16 +25,12 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
-from vigateway.errors import VigatewayError
+from vigateway.errors import OutputError
 from vigateway.replay.decoder import Decoded
 from vigateway.replay.frames import FrameBatch
 
 Format = Literal["jsonl", "csv", "parquet"]
 _FLUSH_ROWS = 300000
-
-
-class OutputError(VigatewayError):
-    """The output cannot be written."""
 
 
 def _safe(name: str) -> str:
@@ -48,6 +46,7 @@ class JsonlWriter:
         except OSError as err:
             raise OutputError(f"{out}: cannot write: {err.strerror or err}") from err
         self._own = out is not None
+        self._name = str(out) if out is not None else "stdout"
         self._encoder = msgspec.json.Encoder()
 
     def write(self, batch: FrameBatch, decoded: list[Decoded]) -> None:
@@ -85,13 +84,32 @@ class JsonlWriter:
                 )
         records.sort(key=lambda r: r[0])
         encode = self._encoder.encode
-        self._file.write(b"".join(encode(r[1]) + b"\n" for r in records))
+        try:
+            self._file.write(b"".join(encode(r[1]) + b"\n" for r in records))
+        except OSError as err:
+            raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
 
     def close(self) -> None:
-        """Flush (and close a file)."""
-        self._file.flush()
+        """Flush (and close a file); a failure is an OutputError."""
+        try:
+            self._file.flush()
+            if self._own:
+                self._file.close()
+        except OSError as err:
+            self.abort()
+            raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
+
+    def abort(self) -> None:
+        """Give up after an error: close quietly (and leave stdout harmless for the exit)."""
+        with contextlib.suppress(OSError):
+            self._file.flush()
         if self._own:
-            self._file.close()
+            with contextlib.suppress(OSError):
+                self._file.close()
+        else:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._file.fileno())
+            os.close(devnull)
 
 
 class TableWriter:
@@ -163,18 +181,46 @@ class TableWriter:
                 raise OutputError(f"{path}: cannot write: {err}") from err
         elif table.schema != schema:
             table = table.cast(schema)  # a column typed by its first batch (ints stay ints)
-        self._writers[message].write_table(table)
+        try:
+            self._writers[message].write_table(table)
+        except (OSError, pa.ArrowException) as err:
+            path = self._out / f"{_safe(message)}.{self._kind}"
+            raise OutputError(f"{path}: cannot write: {err}") from err
 
     def close(self) -> None:
-        """Finish every table (raising a write's error, if one failed)."""
+        """Finish every table; a failure is an OutputError, and no unfinished file is left."""
         self._flush()
         try:
             while self._pending:
                 self._pending.popleft().result()
-        finally:
-            self._pool.shutdown()
-            for writer in self._writers.values():
+        except BaseException:
+            self.abort()
+            raise
+        self._pool.shutdown()
+        failed: list[str] = []
+        for message, writer in self._writers.items():
+            try:
                 writer.close()
+            except (OSError, pa.ArrowException) as err:
+                failed.append(f"{message}: {err}")
+                self._remove(message)
+        if failed:
+            msg = f"{self._out}: cannot write: {failed[0]} (unfinished tables removed)"
+            raise OutputError(msg)
+
+    def abort(self) -> None:
+        """Give up after an error: every table is unfinished, none is left behind."""
+        for future in self._pending:
+            future.cancel()
+        self._pool.shutdown(wait=True)
+        for message, writer in self._writers.items():
+            with contextlib.suppress(Exception):
+                writer.close()
+            self._remove(message)
+
+    def _remove(self, message: str) -> None:
+        with contextlib.suppress(OSError):
+            (self._out / f"{_safe(message)}.{self._kind}").unlink()
 
 
 def _arrow(column: np.ndarray[Any, Any], nulls: np.ndarray[Any, Any] | None) -> pa.Array:

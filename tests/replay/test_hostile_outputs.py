@@ -1,0 +1,102 @@
+"""Replay outputs that cannot be written, and logs damaged midway: nothing lost, one line.
+
+The hostile-input list's items 10 (the output is the input), 11 (disk full) and 14 (a
+truncated ``.gz``).
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import resource
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from tests.platforms.rig import ROOT
+from vigateway.cli import main
+
+from .logs import vehicle_log
+
+DBC = ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"
+
+
+@pytest.mark.parametrize("command", ["decode", "vi"])
+def test_the_output_cannot_be_the_input(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "drive.log"
+    lines = vehicle_log(log, 0.5)
+    before = log.read_bytes()
+    args = ["replay", command, str(log), "--out", str(log)]
+    args += ["--dbc", str(DBC)] if command == "decode" else ["--config", "configs/sim.toml"]
+    assert main(args) == 2
+    assert "--out is one of the logs being read" in capsys.readouterr().err
+    assert log.read_bytes() == before
+    assert len(lines) > 10
+
+
+def test_stdout_on_a_full_disk_is_one_line(tmp_path: Path) -> None:
+    log = tmp_path / "drive.log"
+    vehicle_log(log, 1.0)
+    with Path("/dev/full").open("wb") as full:
+        proc = subprocess.run(
+            [sys.executable, "-m", "vigateway", "replay", "decode", str(log), "--dbc", str(DBC)],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert lines[-1] == "error: stdout: cannot write: No space left on device"
+    assert "Traceback" not in proc.stderr
+    assert "Exception ignored" not in proc.stderr
+
+
+def _small_files() -> None:
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
+    resource.setrlimit(resource.RLIMIT_FSIZE, (8_000, 8_000))
+
+
+def test_parquet_that_cannot_be_finished_is_not_left_behind(tmp_path: Path) -> None:
+    log = tmp_path / "drive.log"
+    vehicle_log(log, 60.0)  # a file larger than the limit the writer gets
+    out = tmp_path / "tables"
+    proc = subprocess.run(
+        [sys.executable, "-m", "vigateway", "replay", "decode", str(log), "--dbc", str(DBC)]
+        + ["--out", str(out), "--format", "parquet", "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        preexec_fn=_small_files,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("error: ")
+    assert "cannot write" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    for table in out.glob("*.parquet"):  # whatever is left is a whole Parquet file
+        pq.read_table(table)
+
+
+def test_a_truncated_gz_keeps_the_frames_before_the_damage(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "drive.log"
+    lines = vehicle_log(log, 2.0)
+    packed = tmp_path / "drive.log.gz"
+    data = gzip.compress(log.read_bytes())
+    packed.write_bytes(data[: len(data) * 2 // 3])
+    out = tmp_path / "out.jsonl"
+    assert main(["replay", "decode", str(packed), "--dbc", str(DBC), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "drive.log.gz: cannot read past line" in err
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(rows) > len(lines) // 3
+    assert len(rows) < len(lines)
