@@ -4,7 +4,10 @@
     python bench/fuzz.py link -atheris_runs=200000
     python bench/fuzz.py rx -atheris_runs=200000
 
-``link``: each input is one datagram for the link server (decode, validation, accounting);
+``link``: each input is one datagram for the link server (decode, validation, accounting),
+then, when accepted, through the command intake and the safety state machine as the gateway's
+safety task takes it (its arithmetic: stamps, filters, clamps), every admitted command checked
+against the limits;
 ``rx``: each input is a frame for the reference platform (its first byte picks the id, then
 the length, the rest is the data), then its reports into the safety state machine. A crash is
 an uncaught exception (libFuzzer keeps the input); at the end it prints how many inputs ran and
@@ -30,10 +33,12 @@ with atheris.instrument_imports():
 
     from vigateway import messages, wire
     from vigateway.config import LinkSection, parse_config
+    from vigateway.messages import ViFeature
     from vigateway.node.ingest import LinkServer, Received
     from vigateway.platforms.dbc import DbcPlatform
     from vigateway.platforms.factory import build_platform
     from vigateway.safety import SafetyStateMachine
+    from vigateway.safety.intake import Accepted, Intake, IntakeConfig
 
 TALLY: Counter[str] = Counter()
 IDS = [0x200, 0x201, 0x202, 0x203, 0x100, 0x101, 0x102, 0x7FF]
@@ -57,6 +62,11 @@ CONFIG = parse_config('[platform]\nname = "reference"\n')
 PLATFORM = build_platform(CONFIG, lambda frame: None)
 assert isinstance(PLATFORM, DbcPlatform)
 SM = SafetyStateMachine(CONFIG.safety.state_machine)
+LIMITS = CONFIG.safety.state_machine
+INTAKE = Intake(
+    IntakeConfig(features=frozenset(ViFeature), accel_filter_hz=2.0, steer_filter_hz=2.0),
+    SafetyStateMachine(LIMITS),
+)
 
 
 def link(data: bytes) -> None:
@@ -64,11 +74,31 @@ def link(data: bytes) -> None:
     TALLY["inputs"] += 1
     SERVER.received(data, ("127.0.0.1", 1), REPLIES)
     if QUEUE.qsize():
-        QUEUE.get_nowait()
+        item = QUEUE.get_nowait()
+        assert item is not None
+        model = wire.to_message(item.message)
+        if model is not None:
+            arrived_ns = 10**15 + TALLY["inputs"] * 20_000_000
+            result = INTAKE.accept(model, arrived_ns)
+            TALLY[f"intake_{getattr(result, 'code', 'accepted')}"] += 1
+            if isinstance(result, Accepted) and result.control is not None:
+                _check(result.control)
     c = SERVER.counts
     rejected = sum(n for k, n in c.items() if k.startswith("rejected_"))
     if c["datagrams"] != c["accepted"] + c["subscribe"] + rejected:
         raise AssertionError(dict(c))
+
+
+def _check(control: object) -> None:
+    """An admitted command is within the limits and finite in every field."""
+    if isinstance(control, messages.AckermannControlCommand):
+        for value, limits in (
+            (control.longitudinal.speed, LIMITS.speed_limits),
+            (control.longitudinal.acceleration, LIMITS.accel_limits),
+            (control.lateral.steering_tire_angle, LIMITS.front_wheel_limits),
+        ):
+            if not limits.min <= value <= limits.max:
+                raise AssertionError(control)
 
 
 def rx(data: bytes) -> None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import uuid
 from collections import Counter
 from typing import Any
@@ -160,8 +161,15 @@ _frame = st.tuples(
     st.booleans(),  # ... and the next counter
     st.booleans(),  # an error frame instead
 )
-_big = st.floats(allow_nan=False, allow_infinity=False) | st.sampled_from([0.0, 1e308, -1e308])
-_command = st.tuples(st.just("command"), _big, _big, _big, st.integers(-10, 600))
+# The wire refuses non-finite floats and huge stamps, the safety core must not need it to: the
+# commands go to the gateway as decoded structs, with any value in any field.
+_big = st.floats() | st.sampled_from([0.0, 1e308, -1e308, math.nan, math.inf, -math.inf])
+_stamp = st.one_of(
+    st.integers(-10, 600).map(lambda age_ms: ("age", age_ms)),
+    st.integers().map(lambda stamp: ("at", stamp)),
+    st.sampled_from([2**63 - 1, 2**64, 10**400, -(2**63), 0]).map(lambda stamp: ("at", stamp)),
+)
+_command = st.tuples(st.just("command"), _big, _big, _big, _stamp)
 _state = st.tuples(
     st.just("state"),
     st.integers(0, 255),
@@ -229,9 +237,9 @@ def _run(steps: list[tuple[Any, ...]]) -> None:  # noqa: PLR0915 (one loop over 
                     last_counter[frame_id] = frame.data[6] >> 4
                     monitor.on_message_received(frame)  # the monitor learns the vehicle's state
             elif kind == "command":
-                _, speed, accel, steer, age_ms = step
+                _, speed, accel, steer, (how, value) = step
                 msg = wire.AckermannIn(
-                    stamp_ns=clock.now_ns - age_ms * MS,
+                    stamp_ns=clock.now_ns - value * MS if how == "age" else value,
                     lateral=wire.Lateral(steering_tire_angle=steer),
                     longitudinal=wire.Longitudinal(speed=speed, acceleration=accel),
                 )

@@ -165,6 +165,13 @@ class VehicleStateCommand:
 
 
 @dataclass(frozen=True, slots=True)
+class ModeChangeRequest:
+    """Engage (AUTONOMOUS) or disengage (MANUAL) the drive-by-wire system."""
+
+    mode: Mode
+
+
+@dataclass(frozen=True, slots=True)
 class VehicleStateReport:
     """Body and drivetrain state as the vehicle reports it; fuel in percent (0-100)."""
 

@@ -155,8 +155,10 @@ def decode(data: bytes) -> Inbound:
         ) from err
 
 
-def to_message(msg: Inbound) -> object:
-    """The message-model value of an inbound message (commands only)."""
+def to_message(  # noqa: PLR0911 (one return per message type)
+    msg: Inbound,
+) -> m.ControlCommand | m.VehicleStateCommand | m.ModeChangeRequest | None:
+    """The message-model value of an inbound message (None for a subscription)."""
     match msg:
         case AckermannIn():
             lat, lon = msg.lateral, msg.longitudinal
@@ -192,8 +194,10 @@ def to_message(msg: Inbound) -> object:
                 msg.hand_brake,
                 msg.horn,
             )
+        case ModeChangeIn():
+            return m.ModeChangeRequest(m.Mode(msg.mode))
         case _:
-            return msg
+            return None
 
 
 def encode(obj: dict[str, object], *, json: bool = True) -> bytes:

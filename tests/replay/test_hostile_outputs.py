@@ -69,8 +69,10 @@ def test_parquet_that_cannot_be_finished_is_not_left_behind(tmp_path: Path) -> N
     vehicle_log(log, 60.0)  # a file larger than the limit the writer gets
     out = tmp_path / "tables"
     proc = subprocess.run(
-        [sys.executable, "-m", "vigateway", "replay", "decode", str(log), "--dbc", str(DBC)]
-        + ["--out", str(out), "--format", "parquet", "--no-progress"],
+        [
+            *(sys.executable, "-m", "vigateway", "replay", "decode", str(log), "--dbc", str(DBC)),
+            *("--out", str(out), "--format", "parquet", "--no-progress"),
+        ],
         capture_output=True,
         text=True,
         timeout=120,

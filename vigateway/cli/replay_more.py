@@ -20,10 +20,9 @@ import msgspec
 
 from vigateway.bus import BusSettings, ManagedBus, open_bus
 from vigateway.config import Config, load_config
-from vigateway.errors import BusError, ConfigError
+from vigateway.errors import BusError, ConfigError, OutputError
 from vigateway.messages import VehicleOdometry, VehicleStateReport
 from vigateway.replay.frames import FrameBatch
-from vigateway.errors import OutputError
 
 _FINE_S = 0.002  # the last bit before a deadline is spun, not slept (sleep wakes late)
 

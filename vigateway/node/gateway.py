@@ -59,7 +59,6 @@ from vigateway.safety.intake import (
     Intake,
     IntakeConfig,
     Message,
-    ModeChangeRequest,
     RejectCode,
     Rejected,
 )
@@ -753,10 +752,8 @@ def _resolve(future: asyncio.Future[None]) -> None:
 
 def _model(message: wire.Inbound) -> Message:
     """The intake's value of a link message."""
-    if isinstance(message, wire.ModeChangeIn):
-        return ModeChangeRequest(Mode(message.mode))
     model = wire.to_message(message)
-    assert isinstance(model, Message)  # noqa: S101 (the link queues commands and mode changes)
+    assert model is not None  # noqa: S101 (the link queues commands and mode changes only)
     return model
 
 

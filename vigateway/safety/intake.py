@@ -43,6 +43,7 @@ from vigateway.messages import (
     HighLevelControlCommand,
     LongitudinalCommand,
     Mode,
+    ModeChangeRequest,
     RawControlCommand,
     VehicleControlCommand,
     VehicleStateCommand,
@@ -86,13 +87,6 @@ class RejectCode(StrEnum):
     OLD_DATA = "old_data"
     OUT_OF_ORDER = "out_of_order"
     SAFETY_VIOLATION = "safety_violation"
-
-
-@dataclass(frozen=True, slots=True)
-class ModeChangeRequest:
-    """Engage (AUTONOMOUS) or disengage (MANUAL)."""
-
-    mode: Mode
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,6 +135,7 @@ class Rejected:
 
 
 Message = ControlCommand | VehicleStateCommand | ModeChangeRequest
+"""What the intake takes."""
 
 
 def tire_angle_for_curvature(curvature: float, wheelbase_m: float) -> float:
