@@ -24,7 +24,13 @@ from vigateway.messages import (
     VehicleStateReport,
     ViFeature,
 )
-from vigateway.safety import SafetyStateMachine, StateMachineConfig, StopCommand, StopPhase
+from vigateway.safety import (
+    Limits,
+    SafetyStateMachine,
+    StateMachineConfig,
+    StopCommand,
+    StopPhase,
+)
 from vigateway.safety.intake import (
     Accepted,
     Intake,
@@ -343,3 +349,143 @@ def test_no_message_of_any_value_makes_the_intake_raise(
     for stop in (STOP, StopCommand(StopPhase.HOLDING, 0.0, -1.0, 0.0, 0.0)):
         control, _ = i.stop_commands(stop, 0, hazard=True)
         assert control is not None
+
+
+# --- exact answers (what the stack reads back) -------------------------------------------------
+
+
+def test_every_rejection_says_exactly_why() -> None:
+    i = intake(features=frozenset())
+    assert i.accept(ack(NOW + 101 * MS), NOW) == Rejected(  # type: ignore[arg-type]
+        RejectCode.FUTURE_STAMP, "stamp more than 100 ms ahead of the gateway's clock"
+    )
+    assert i.accept(ack(NOW - 501 * MS), NOW) == Rejected(  # type: ignore[arg-type]
+        RejectCode.OLD_DATA, "stamp older than max_command_age_ms"
+    )
+    i.accept(ack(NOW), NOW)  # type: ignore[arg-type]
+    assert i.accept(ack(NOW - 1), NOW) == Rejected(  # type: ignore[arg-type]
+        RejectCode.OUT_OF_ORDER, "stamp older than the newest accepted"
+    )
+    assert i.accept(VehicleStateCommand(gear=1, horn=True), NOW) == Rejected(
+        RejectCode.FEATURE_NOT_ENABLED, "not enabled here: gear, horn"
+    )
+    assert intake(control_kind="basic").accept(ack(NOW), NOW) == Rejected(  # type: ignore[arg-type]
+        RejectCode.WRONG_CONTROL_KIND, "this gateway takes vehicle_control_command"
+    )
+    i.close()
+    assert i.accept(ack(NOW), NOW) == Rejected(  # type: ignore[arg-type]
+        RejectCode.SHUTTING_DOWN, "the gateway is shutting down"
+    )
+    strict = Intake(IntakeConfig(), SafetyStateMachine(on_violation="raise"))
+    strict.machine.update(None, VehicleStateReport(gear=Gear.DRIVE))
+    answer = strict.accept(ack(NOW, speed=80.0, accel=9.0), NOW)  # type: ignore[arg-type]
+    assert answer == Rejected(RejectCode.SAFETY_VIOLATION, "clamp_past_threshold")
+
+
+def test_a_fresh_intake_has_sent_nothing() -> None:
+    i = intake()
+    assert i.control is None
+    assert i.state == VehicleStateCommand()
+    assert i.findings == ()
+    assert i.closed is False
+
+
+def test_an_accepted_state_command_carries_its_stamp_and_flags() -> None:
+    i = intake(features=ALL)
+    first = i.accept(VehicleStateCommand(blinker=Blinker.LEFT), NOW)
+    assert isinstance(first, Accepted)
+    assert first.fresh is False
+    assert first.unstamped is True
+    assert first.state == VehicleStateCommand(stamp_ns=NOW, blinker=Blinker.LEFT)
+    assert i.state.stamp_ns == NOW
+    offset = 10**18
+    stamped = i.accept(
+        VehicleStateCommand(NOW - MS + offset, blinker=2), NOW, clock_offset_ns=offset
+    )
+    assert isinstance(stamped, Accepted)
+    assert stamped.unstamped is False
+    assert stamped.state is not None
+    assert stamped.state.stamp_ns == NOW - MS
+    assert i.findings == i.machine.findings()
+    control = i.accept(ack(NOW + MS), NOW + MS)  # type: ignore[arg-type]
+    assert isinstance(control, Accepted)
+    assert control.fresh is True
+    assert control.unstamped is False
+    assert control.state is None
+    assert isinstance(i.findings, tuple)
+
+
+def test_basic_commands_are_restamped_and_both_filters_apply() -> None:
+    i = intake(control_kind="basic", accel_filter_hz=1.0, steer_filter_hz=1.0)
+    offset = 10**18
+    i.accept(VehicleControlCommand(NOW + offset, 0.0, 0.0, 0.0), NOW, clock_offset_ns=offset)
+    out = i.accept(
+        VehicleControlCommand(NOW + 100 * MS + offset, 2.0, 0.0, 0.2),
+        NOW + 100 * MS,
+        clock_offset_ns=offset,
+    )
+    assert isinstance(out, Accepted)
+    assert isinstance(out.control, VehicleControlCommand)
+    alpha = 1 - math.exp(-0.1 * 2 * math.pi)
+    assert out.control.stamp_ns == NOW + 100 * MS
+    assert out.control.front_wheel_angle_rad == pytest.approx(0.2 * alpha)
+    assert out.control.long_accel_mps2 == pytest.approx(2.0 * alpha)
+
+
+def test_the_high_level_law_exactly() -> None:
+    i = intake(control_kind="high_level")
+    first = i.accept(HighLevelControlCommand(NOW, math.nan, math.nan), NOW)
+    second = i.accept(HighLevelControlCommand(NOW + MS, 2.0, 0.0), NOW + MS)
+    assert first == Accepted(
+        AckermannControlCommand(
+            NOW, AckermannLateralCommand(NOW, 0.0, 0.0), LongitudinalCommand(NOW, 0.0, 0.0, 0.0)
+        ),
+        fresh=True,
+    )
+    assert isinstance(second, Accepted)
+    assert second.control == AckermannControlCommand(
+        NOW + MS,
+        AckermannLateralCommand(NOW + MS, 0.0, 0.0),
+        LongitudinalCommand(NOW + MS, 2.0, 2.0, 0.0),  # gain 1/s * (2 - 0) m/s
+    )
+    fast = intake(control_kind="high_level")
+    fast.machine.update(VehicleOdometry(NOW, velocity_mps=1e308), None)
+    out = fast.accept(HighLevelControlCommand(NOW, 5.0, 0.0), NOW)
+    assert isinstance(out, Accepted)
+    assert isinstance(out.control, AckermannControlCommand)
+    assert out.control.longitudinal.acceleration == -3.0  # an absurd speed: brake at the limit
+
+
+@pytest.mark.parametrize(
+    ("gear", "velocity", "sent"),
+    [
+        (Gear.DRIVE, 0.4, 0.4),
+        (Gear.LOW, -0.4, 0.0),
+        (Gear.REVERSE, 0.0, 0.0),
+        (Gear.NEUTRAL, -0.4, -0.4),
+        (Gear.PARK, 0.4, 0.4),
+    ],
+)
+def test_the_stop_keeps_a_target_that_agrees_with_the_gear(
+    gear: Gear, velocity: float, sent: float
+) -> None:
+    i = intake(control_kind="basic")
+    i.machine.update(None, VehicleStateReport(gear=gear))
+    stop = StopCommand(StopPhase.DECELERATING, velocity, -0.5, 0.02, 0.1)
+    control, _ = i.stop_commands(stop, NOW, hazard=True)
+    assert control == VehicleControlCommand(NOW, -0.5, sent, 0.1, 0.0)
+
+
+def test_the_raw_stop_brake_follows_the_braking_limit() -> None:
+    cfg = StateMachineConfig(
+        accel_limits=Limits(-4.0, 2.0, 1.0),
+        timeout_accel_mps2=2.0,
+        raw_brake_limits=Limits(0, 80, 20),
+    )
+    r = Intake(IntakeConfig(control_kind="raw"), SafetyStateMachine(cfg))
+    control, _ = r.stop_commands(
+        StopCommand(StopPhase.DECELERATING, 1.0, -1.0, 0, 0), 0, hazard=True
+    )
+    assert control == RawControlCommand(0, 0, 20, 0, 0)  # 1 of 4 m/s^2: a quarter of 80
+    with pytest.raises(ValueError, match="must allow braking"):
+        StateMachineConfig(accel_limits=Limits(0.0, 3.0, 1.0))

@@ -298,20 +298,20 @@ class Intake:
         if not isinstance(command, HighLevelControlCommand):
             return command
         limits = self.machine.config
-        speed = _clamped(limits.speed_limits, command.velocity_mps, 0.0)
+        speed = _clamped(limits.speed_limits, command.velocity_mps)
+        # The measured speed is finite (the state machine keeps the last finite one), so the
+        # law's value is finite or, for an absurd measured speed, infinite: clamped either way.
         measured = self.machine.odometry.velocity_mps
-        accel = _clamped(
-            limits.accel_limits, self.config.high_level_gain_per_s * (speed - measured), 0.0
-        )
-        curvature = _clamped(limits.curvature_limits, command.curvature, 0.0)
+        accel, _ = limits.accel_limits.clamp(self.config.high_level_gain_per_s * (speed - measured))
+        curvature = _clamped(limits.curvature_limits, command.curvature)
         steer, _ = limits.front_wheel_limits.clamp(
             tire_angle_for_curvature(curvature, self.config.wheelbase_m)
         )
         stamp = command.stamp_ns
         return AckermannControlCommand(
-            stamp_ns=stamp,
-            lateral=AckermannLateralCommand(stamp, steer, 0.0),
-            longitudinal=LongitudinalCommand(stamp, speed, accel, 0.0),
+            stamp,
+            AckermannLateralCommand(stamp, steer),
+            LongitudinalCommand(stamp, speed, accel),
         )
 
     def _filter(self, command: ControlCommand) -> ControlCommand:
@@ -354,36 +354,37 @@ class Intake:
             stamp_ns=now_ns, blinker=Blinker.HAZARD if hazard else Blinker.NO_COMMAND
         )
         a, v, steer = stop.accel_mps2, stop.velocity_mps, stop.front_wheel_angle_rad
+        # Rolling against the gear: the target is standstill, never the other way.
         gear = self.machine.state.gear
-        if (gear in (Gear.DRIVE, Gear.LOW) and v < 0) or (gear == Gear.REVERSE and v > 0):
-            v = 0.0  # rolling against the gear: the target is standstill, never the other way
+        if gear in (Gear.DRIVE, Gear.LOW):
+            v = max(v, 0.0)
+        elif gear == Gear.REVERSE:
+            v = min(v, 0.0)
         limits = self.machine.config
         match self.config.control_kind:
             case "basic":
-                return VehicleControlCommand(now_ns, a, v, steer, 0.0), state
+                return VehicleControlCommand(now_ns, a, v, steer), state
             case "raw":
-                brake_limits = limits.raw_brake_limits
-                full = -limits.accel_limits.min if limits.accel_limits.min < 0 else 1.0
-                brake = round(brake_limits.max * min(1.0, abs(a) / full))
-                held = (
-                    self.control.front_steer if isinstance(self.control, RawControlCommand) else 0
-                )
-                return RawControlCommand(now_ns, 0, brake, held, 0), state
+                full = -limits.accel_limits.min  # above zero: the config guarantees braking
+                brake = round(limits.raw_brake_limits.max * min(1.0, abs(a) / full))
+                last = self.control
+                held = last.front_steer if isinstance(last, RawControlCommand) else 0
+                return RawControlCommand(now_ns, 0, brake, held), state
             case _:
                 return (
                     AckermannControlCommand(
                         now_ns,
-                        AckermannLateralCommand(now_ns, steer, 0.0),
+                        AckermannLateralCommand(now_ns, steer),
                         LongitudinalCommand(now_ns, v, a, stop.jerk_mps3),
                     ),
                     state,
                 )
 
 
-def _clamped(limits: Limits, value: float, fallback: float) -> float:
-    """``value`` within ``limits``, or ``fallback`` when it is not a finite number."""
+def _clamped(limits: Limits, value: float) -> float:
+    """``value`` within ``limits``; the neutral value when it is not a finite number."""
     x = _finite_float(value)
-    return fallback if x is None else limits.clamp(x)[0]
+    return limits.neutral() if x is None else limits.clamp(x)[0]
 
 
 def _restamped(command: ControlCommand, stamp: int) -> ControlCommand:

@@ -141,6 +141,9 @@ class StateMachineConfig:
             else:
                 _positive(f.name, value)
         accel = self.accel_limits
+        if accel.min >= 0:
+            msg = f"StateMachineConfig.accel_limits must allow braking (min < 0), got {accel.min}"
+            raise ValueError(msg)
         if not accel.contains(self.timeout_accel_mps2):
             msg = (
                 f"StateMachineConfig.timeout_accel_mps2 ({self.timeout_accel_mps2}) must lie in "
