@@ -23,8 +23,9 @@ ROOT = Path(__file__).parent.parent
 def main() -> int:
     """Run mutmut, then print the score and the surviving mutants by function."""
     mutmut = Path(sys.executable).parent / "mutmut"
-    subprocess.run([str(mutmut), "run"], cwd=ROOT, check=False, stdout=subprocess.DEVNULL)
-    out = subprocess.run(
+    run = [str(mutmut), "run"]
+    subprocess.run(run, cwd=ROOT, check=False, stdout=subprocess.DEVNULL)  # noqa: S603 (ours)
+    out = subprocess.run(  # noqa: S603 (the venv's own mutmut)
         [str(mutmut), "results", "--all", "true"],
         cwd=ROOT,
         check=True,
