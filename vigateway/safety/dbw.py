@@ -64,8 +64,7 @@ class DbwStateMachine:
         """The DBW system reported itself enabled (True) or disabled (False)."""
         if enabled:
             if self._state is DbwState.ENABLE_SENT:
-                self._state = DbwState.ENABLED
-                self._disabled_count = 0
+                self._state = DbwState.ENABLED  # the count restarts with the next request
         elif self._state is DbwState.ENABLE_SENT:
             self._disabled_count += 1
             if self._disabled_count > self._debounce:

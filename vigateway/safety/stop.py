@@ -140,7 +140,7 @@ def plan_smooth_stop(
     if v is None or v == 0:
         direction = -1.0 if a < 0 else 1.0  # the way it was about to move
         return SmoothStop(start_ns, direction, 0.0, 0.0, steer, config.hold_accel_mps2, ())
-    direction = 1.0 if v > 0 else -1.0
+    direction = math.copysign(1.0, v)
     s0, a0 = abs(v), direction * a
     return SmoothStop(
         start_ns, direction, s0, a0, steer, config.hold_accel_mps2, _segments(config, s0, a0)

@@ -219,11 +219,10 @@ class Supervisor:
 
     def stop_overdue(self, now_ns: int) -> bool:
         """Whether a stop under way has run past its plan plus ``disengage_after_ms``."""
-        plan = self.stop_plan
-        if plan is None or self.phase not in (Phase.STOPPING, Phase.HOLDING):
+        plan = self.stop_plan  # set exactly while stopping or holding
+        if plan is None:
             return False
-        duration_s = plan.duration_s
-        planned_ns = round((duration_s if duration_s <= _MAX_PLAN_S else _MAX_PLAN_S) * 1e9)
+        planned_ns = round(min(plan.duration_s, _MAX_PLAN_S) * 1e9)  # never NaN: finite inputs
         return now_ns - plan.start_ns > planned_ns + self._disengage_after_ns
 
     def stop_command(self, now_ns: int) -> StopCommand:
