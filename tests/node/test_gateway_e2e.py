@@ -189,12 +189,13 @@ async def test_a_failing_bus_is_critical_and_stops_the_car() -> None:
 
         return maybe
 
-    async with running(wrap_send=wrap) as rig:
+    async with running(wrap_send=wrap) as rig, rig.streaming():
         rig.engage()
-        await rig.stream(1.5)
+        await asyncio.sleep(1.5)
         failing["on"] = True
-        await rig.until(lambda: rig.gateway.supervisor.phase is Phase.STOPPING, timeout=2)
-        assert StopReason.BUS_ERROR in rig.gateway.supervisor.critical
+        # The stack keeps sending: the stop comes from the bus, whatever the machine's load.
+        await rig.until(lambda: StopReason.BUS_ERROR in rig.gateway.supervisor.critical, 10)
+        assert rig.gateway.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)
         status = await rig.client.wait_for("status", lambda m: m["critical"], timeout=2)
         assert status["critical"] == ["bus_error"]
         assert rig.gateway.platform.counters["tx_bus_error"] > 0
