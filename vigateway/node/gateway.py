@@ -136,6 +136,7 @@ class Gateway:
         self._reopen_backoff_ns = 0
         self._foreign_ns: int | None = None
         self._foreign_ids: set[int] = set()
+        self._last_mode_request: Mode | None = None
         b = config.bus
         self.bus_health = BusHealth(BusHealthConfig(b.error_passive_limit_ms, b.error_frames_per_s))
         self._sent_motion = Motion()
@@ -320,7 +321,13 @@ class Gateway:
         self.platform.handle_mode_change_request(mode)
         if mode == Mode.AUTONOMOUS:
             self.supervisor.engage()
-        self.log.info("mode_change_request", mode=mode.name)
+        # One line per change of the request, not per datagram: a stack (or a flood) repeating
+        # its engage must not fill the journal.
+        if mode != self._last_mode_request:
+            self._last_mode_request = mode
+            self.log.info("mode_change_request", mode=mode.name)
+        else:
+            self.counts["mode_change_repeated"] += 1
         self.publish_status()
 
     def _fresh(self, arrived_ns: int) -> None:
@@ -459,6 +466,7 @@ class Gateway:
         """The bus is back: the vehicle may have dropped out of by-wire, so disengage."""
         self.counts[event] += 1
         self.platform.handle_mode_change_request(Mode.MANUAL)
+        self._last_mode_request = Mode.MANUAL
         self.supervisor.require_engage()
         self.log.warning(event, action="disengaged: control returns after an engage")
         self.publish_status()

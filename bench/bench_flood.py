@@ -1,0 +1,182 @@
+"""The gateway under a flood of link datagrams: the car keeps driving, memory stays bounded.
+
+The gateway and the simulated vehicle run in this process on a virtual bus, a stand-in stack
+sends Ackermann commands at 50 Hz; another process floods the link's UDP port from many source
+ports. Four runs of the same length: no flood (the baseline), 1-byte garbage from 4,096 source
+ports, unsigned engage requests from as many, and subscribe requests. Each run reports datagrams
+sent and seen, the largest gap between control frames on the bus (beside the baseline's), the
+senders and subscribers remembered, RSS growth, and whether the gateway ever stopped the car.
+
+    python bench/bench_flood.py [--seconds S] [--rate HZ]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import multiprocessing
+import resource
+import socket
+import time
+from dataclasses import dataclass
+
+import can
+
+from vigateway.config import parse_config
+from vigateway.messages import (
+    AckermannControlCommand,
+    AckermannLateralCommand,
+    Gear,
+    LongitudinalCommand,
+    VehicleStateCommand,
+)
+from vigateway.node.local import local_system
+from vigateway.safety.supervisor import Phase
+
+CONFIG = parse_config(
+    '[platform]\nname = "reference"\n[node]\nfeatures = ["gear"]\n'
+    "[watchdog]\ncommand_timeout_ms = 200\n"
+)
+PAYLOADS = {
+    "none": b"",
+    "garbage": b"x",
+    "engage": b'{"type": "mode_change_request", "mode": 1}',
+    "subscribe": b'{"type": "subscribe"}',
+}
+
+
+def _flood(port: int, payload: bytes, rate_hz: float, seconds: float, sent: object) -> None:
+    """In its own process: ``payload`` to the gateway from 4,096 source ports, at ``rate_hz``."""
+    socks = []
+    for _ in range(64):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.2", 0))
+        s.setblocking(False)  # noqa: FBT003 (the socket API)
+        socks.append(s)
+    count = 0
+    start = time.monotonic()
+    while (elapsed := time.monotonic() - start) < seconds:
+        due = int(elapsed * rate_hz)
+        while count < due:
+            with_port = socks[count % len(socks)]
+            with contextlib.suppress(BlockingIOError):  # the kernel's buffer is full: dropped
+                with_port.sendto(payload, ("127.0.0.1", port))
+            count += 1
+            if count % 4096 == 0:  # new source ports: new senders, as many as an attacker likes
+                idx = (count // 4096) % len(socks)
+                socks[idx].close()
+                socks[idx] = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks[idx].bind(("127.0.0.2", 0))
+                socks[idx].setblocking(False)  # noqa: FBT003
+        time.sleep(0.001)
+    sent.value = count  # type: ignore[attr-defined]
+
+
+class _Gaps(can.Listener):
+    """The largest gap between two control frames on the bus."""
+
+    def __init__(self) -> None:
+        self.last: float | None = None
+        self.max_gap_s = 0.0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.arbitration_id != 0x100:
+            return
+        now = time.monotonic()
+        if self.last is not None:
+            self.max_gap_s = max(self.max_gap_s, now - self.last)
+        self.last = now
+
+
+@dataclass
+class Result:
+    """The figures of one run."""
+
+    kind: str
+    sent: int
+    seen: int
+    max_gap_ms: float
+    senders: int
+    subscribers: int
+    rss_growth_mb: float
+    stopped: bool
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) / 1024
+
+
+async def run(kind: str, seconds: float, rate_hz: float) -> Result:
+    """One run: drive for ``seconds`` while the flood of ``kind`` goes on."""
+    gaps = _Gaps()
+    async with local_system(CONFIG) as system:
+        g = system.gateway
+        listener = can.Bus(interface="virtual", channel=system.channel)
+        notifier = can.Notifier(listener, [gaps])
+        system.client.engage()
+        system.client.send(VehicleStateCommand(gear=Gear.DRIVE))
+        stopped = False
+        rss0 = _rss_mb()
+        sent = multiprocessing.Value("q", 0)
+        proc = None
+        assert g.link.udp_address is not None
+        if PAYLOADS[kind]:
+            proc = multiprocessing.Process(
+                target=_flood,
+                args=(g.link.udp_address[1], PAYLOADS[kind], rate_hz, seconds, sent),
+            )
+            proc.start()
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            now = time.monotonic_ns()
+            system.client.send(
+                AckermannControlCommand(
+                    now,
+                    AckermannLateralCommand(now, 0.0, 0.0),
+                    LongitudinalCommand(now, 5.0, 1.0, 0.0),
+                )
+            )
+            stopped = stopped or g.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)
+            await asyncio.sleep(0.02)
+        if proc is not None:
+            proc.join()
+        counts = g.link.counts
+        result = Result(
+            kind,
+            int(sent.value),
+            counts["datagrams"] + counts["kernel_drops"],
+            gaps.max_gap_s * 1000,
+            g.link.senders,
+            g.link.subscribers,
+            _rss_mb() - rss0,
+            stopped,
+        )
+    # After the gateway ended: stopping the notifier joins its thread, which blocks the loop.
+    notifier.stop()
+    listener.shutdown()
+    return result
+
+
+def main() -> None:
+    """Run the four floods and print a table."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--rate", type=float, default=8000.0, help="flood datagrams/s")
+    args = parser.parse_args()
+    print(f"{args.seconds:g} s per run, flood {args.rate:,.0f} datagrams/s from many ports")
+    print("kind       sent     seen+dropped  max TX gap  senders  subscribers  RSS +MB  stopped")
+    for kind in PAYLOADS:
+        r = asyncio.run(run(kind, args.seconds, args.rate))
+        print(
+            f"{r.kind:9s} {r.sent:8d} {r.seen:12d} {r.max_gap_ms:9.1f} ms {r.senders:7d}"
+            f" {r.subscribers:12d} {r.rss_growth_mb:8.1f}  {r.stopped}"
+        )
+
+
+if __name__ == "__main__":
+    main()
