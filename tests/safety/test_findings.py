@@ -365,3 +365,108 @@ def test_the_high_frequency_window_is_bounded_at_any_sample_rate() -> None:
     for k in range(50):  # the same signal a sample a millisecond: the same verdict
         sparse.update(2.0 if k % 2 else -2.0, k * MS)
     assert sparse.flagged
+
+
+# --- more edges: each of these a mutant survived without ---------------------------------------
+
+
+def test_a_held_raw_value_is_reported_as_the_integer_sent(sm: SafetyStateMachine) -> None:
+    sm.compute_safe_commands(RawControlCommand(brake=40.4))  # type: ignore[arg-type]
+    sm.compute_safe_commands(RawControlCommand(brake=math.nan))  # type: ignore[arg-type]
+    (f,) = sm.findings()
+    assert (f.field, f.applied) == ("brake", 40)
+    assert type(f.applied) is int
+
+
+def test_reported_enums_are_enums(sm: SafetyStateMachine) -> None:
+    sm.update(None, VehicleStateReport(gear=2, blinker=4, mode=1, fuel=50))
+    assert type(sm.state.gear) is Gear
+    assert type(sm.state.blinker) is Blinker
+    assert type(sm.state.mode) is ReportedMode
+    assert type(sm.state.fuel) is int
+
+
+def test_a_state_transition_times_out_strictly_after_the_timeout(sm: SafetyStateMachine) -> None:
+    sm.update(None, VehicleStateReport(stamp_ns=0, headlight=Headlight.OFF))
+    sm.compute_safe_commands(VehicleControlCommand(), VehicleStateCommand(0, headlight=2))
+    sm.update(None, VehicleStateReport(stamp_ns=3000 * MS, headlight=Headlight.OFF))
+    assert sm.findings() == ()
+    sm.update(None, VehicleStateReport(stamp_ns=3000 * MS + 1, headlight=Headlight.OFF))
+    assert sm.findings() == (
+        Finding(R.STATE_TRANSITION_TIMEOUT, "headlight", Headlight.ON, Headlight.OFF),
+    )
+
+
+def test_the_automatic_shift_uses_the_step_in_seconds() -> None:
+    sm = SafetyStateMachine(StateMachineConfig())
+    sm.update(VehicleOdometry(velocity_mps=0.05997), VehicleStateReport(gear=Gear.DRIVE))
+    out = sm.compute_safe_commands(VehicleControlCommand(long_accel_mps2=-0.6))
+    assert out.state is not None  # 0.05997 - 0.6 * 0.1 < 0: it stops within the step
+    assert out.state.gear == Gear.REVERSE
+
+
+def test_the_high_level_shift_uses_the_measured_speed() -> None:
+    sm = SafetyStateMachine(StateMachineConfig())
+    sm.update(VehicleOdometry(velocity_mps=0.2), VehicleStateReport(gear=Gear.DRIVE))
+    out = sm.compute_safe_commands(HighLevelControlCommand(stamp_ns=7, velocity_mps=-0.2))
+    assert out.state is not None
+    assert out.state.gear == Gear.REVERSE  # (-0.2 - 0.2) / 0.1 s brakes through zero
+    assert out.control.stamp_ns == 7
+
+
+def test_a_violation_lists_every_kind() -> None:
+    sm = SafetyStateMachine(on_violation="raise")
+    sm.update(VehicleOdometry(velocity_mps=10.0), VehicleStateReport(gear=Gear.DRIVE))
+    with pytest.raises(SafetyViolation) as info:
+        sm.compute_safe_commands(
+            VehicleControlCommand(long_accel_mps2=9.0),
+            VehicleStateCommand(wiper=Wiper.LOW),
+        )
+    assert str(info.value) == "safety violation: clamp_past_threshold, wipers_on_headlights_on"
+
+
+def test_filter_settings_are_named_in_their_errors() -> None:
+    with pytest.raises(ValueError, match=r"^cutoff_hz must be finite and > 0, got 0$"):
+        LowPassFilter(0)
+    with pytest.raises(ValueError, match=r"^window_ms must be finite and > 0, got 0$"):
+        HighFrequencyDetector(5.0, 0, 1.0)
+    with pytest.raises(ValueError, match=r"^rms_threshold must be finite and > 0, got -1$"):
+        HighFrequencyDetector(5.0, 250, -1)
+
+
+def test_a_low_pass_takes_a_sample_one_nanosecond_later_and_survives_overflow() -> None:
+    f = LowPassFilter(1.0)
+    f.update(0.0, 0)
+    assert f.update(1e6, 1) > 0
+    g = LowPassFilter(1.0)
+    g.update(1e308, 0)
+    assert g.update(-1e308, 1000 * 10**9) == -1e308  # the step overflowed: start over there
+
+
+def test_the_high_frequency_window_and_buckets_at_their_edges() -> None:
+    d = HighFrequencyDetector(5.0, 1, 1.0)  # a 1 ms window, 3906 ns buckets
+    d.update(0.0, 0)
+    d.update(1.0, 100_000)
+    d.update(1.0, 1_100_000)  # exactly one window after the first entry: it expires
+    assert len(d._energy) == 1
+    b = HighFrequencyDetector(5.0, 256, 1.0)  # 1 ms buckets
+    b.update(0.0, 0)
+    b.update(1.0, MS)
+    b.update(1.0, 2 * MS)  # exactly one bucket after the entry: a new entry
+    assert len(b._energy) == 2
+
+
+@pytest.mark.parametrize(
+    ("s0", "a0"),
+    [(1.0, -1.0), (0.05, 0.5), (2.0, -2.0)],  # not the ease-out case, each for another reason
+)
+def test_only_hard_braking_near_standstill_is_the_ease_out(s0: float, a0: float) -> None:
+    plan = plan_smooth_stop(
+        StopConfig(decel_mps2=2.0, jerk_mps3=1.5),
+        velocity_mps=s0,
+        accel_mps2=a0,
+        front_wheel_angle_rad=0.0,
+        start_ns=0,
+    )
+    assert len(plan.segments) >= 2
+    assert all(s.duration_s >= 0 for s in plan.segments)

@@ -489,3 +489,13 @@ def test_the_raw_stop_brake_follows_the_braking_limit() -> None:
     assert control == RawControlCommand(0, 0, 20, 0, 0)  # 1 of 4 m/s^2: a quarter of 80
     with pytest.raises(ValueError, match="must allow braking"):
         StateMachineConfig(accel_limits=Limits(0.0, 3.0, 1.0))
+
+
+def test_a_violation_names_every_kind_it_found() -> None:
+    i = Intake(IntakeConfig(features=ALL), SafetyStateMachine(on_violation="raise"))
+    i.machine.update(VehicleOdometry(velocity_mps=10.0), VehicleStateReport(gear=Gear.DRIVE))
+    i.accept(ack(NOW, accel=9.0), NOW)  # type: ignore[arg-type]
+    answer = i.accept(VehicleStateCommand(NOW, wiper=2), NOW)
+    assert answer == Rejected(
+        RejectCode.SAFETY_VIOLATION, "clamp_past_threshold, wipers_on_headlights_on"
+    )

@@ -238,7 +238,7 @@ class SafetyStateMachine:
         self._raise = on_violation == "raise"
         self._raise_on = frozenset(raise_on)
         # Belief about the vehicle: the original starts in Drive, not ready, at rest.
-        self._state = VehicleStateReport(gear=Gear.DRIVE, mode=ReportedMode.NOT_READY)
+        self._state = VehicleStateReport(gear=Gear.DRIVE)  # the report's default: NOT_READY
         self._odometry = VehicleOdometry()
         self._velocity_known = True
         self._requests: dict[str, _Request] = {}
@@ -541,8 +541,8 @@ class SafetyStateMachine:
         if abs(accel) < self._config.auto_gear_shift_accel_deadzone_mps2:
             return gear
         velocity = self._odometry.velocity_mps
-        if accel * velocity > 0:
-            return gear
+        # Already moving the way the acceleration points (the next speed keeps its sign), or
+        # decelerating without reaching zero within a step: the gear stays.
         v_next = velocity + accel * self._config.time_step_ms / 1000.0
         if velocity != 0 and velocity * v_next >= 0:
             return gear
