@@ -470,3 +470,11 @@ def test_only_hard_braking_near_standstill_is_the_ease_out(s0: float, a0: float)
     )
     assert len(plan.segments) >= 2
     assert all(s.duration_s >= 0 for s in plan.segments)
+
+
+def test_defaults_of_reset_and_the_timeout_command(sm: SafetyStateMachine) -> None:
+    f = LowPassFilter(1.0)
+    f.update(5.0, 0)
+    f.reset()
+    assert f.output == 0.0
+    assert sm.timeout_commands().control.stamp_ns == 0
