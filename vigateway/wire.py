@@ -107,12 +107,6 @@ class SubscribeIn(_In, tag="subscribe", frozen=True):
 
 
 Inbound = AckermannIn | BasicIn | RawIn | HighLevelIn | StateIn | ModeChangeIn | SubscribeIn
-CONTROL_TYPES: dict[str, type[msgspec.Struct]] = {
-    "ackermann": AckermannIn,
-    "basic": BasicIn,
-    "raw": RawIn,
-    "high_level": HighLevelIn,
-}
 
 _MSGPACK_MAPS = {bytes([b]) for b in (*range(0x80, 0x90), 0xDE, 0xDF)}
 _json_decoder = msgspec.json.Decoder(Inbound)

@@ -264,6 +264,11 @@ class Gateway:
         return "disengaged at standstill", cancelled
 
     async def _ingest(self) -> None:
+        """The link's lifetime in the group.
+
+        Its sockets were opened before the first frame; the loop reads them (each wake-up
+        bounded), and they close when the gateway ends.
+        """
         await self._done.wait()
 
     # --- safety task ---------------------------------------------------------------------------
