@@ -285,3 +285,40 @@ def test_our_command_ids_from_another_node_and_reports_too_fast_are_counted(
         assert platform.counters["rate_high_VEH_Odometry"] >= 3
     finally:
         bus.shutdown()
+
+
+@pytest.mark.parametrize(
+    ("signal", "key", "message"),
+    [
+        ('{ field = "steer_rate_radps", floor = 1 }', "floor", "needs a field and absolute"),
+        ('{ field = "accel_mps2", sign = "positive" }', "sign", "give limit"),
+        ('{ field = "accel_mps2", limit = 3 }', "limit", "give sign"),
+        ('{ field = "accel_mps2", sign = "positive", limit = -1 }', "limit", "must be > 0"),
+        ('{ field = "accel_mps2", sign = "up", limit = 1 }', "sign", "Invalid enum value 'up'"),
+        (
+            '{ field = "accel_mps2", absolute = true, sign = "positive", limit = 1 }',
+            "limit",
+            "not absolute",
+        ),
+        ('{ field = "accel_mps2", engaged_only = true }', "engaged_only", "needs a value"),
+        ('{ field = "steer_rate_radps", absolute = true, floor = 99 }', "floor", "does not fit"),
+        ('{ field = "accel_mps2", floo = 1 }', "floo", "unknown key"),
+    ],
+)
+def test_expressions_are_checked_at_load(
+    tmp_path: Path, signal: str, key: str, message: str
+) -> None:
+    text = GOOD.replace('signals.AccelCmd = "accel_mps2"', f"signals.AccelCmd = {signal}")
+    with pytest.raises(ConfigError) as info:
+        load_mapping(write(tmp_path, text))
+    assert f"tx[0].signals.AccelCmd.{key}" in str(info.value)
+    assert message in str(info.value)
+
+
+def test_expressions_on_received_signals_are_refused(tmp_path: Path) -> None:
+    text = GOOD.replace(
+        'signals.VelocityMps = "odometry.velocity_mps"',
+        'signals.VelocityMps = { field = "odometry.velocity_mps", sign = "positive", limit = 1 }',
+    )
+    with pytest.raises(ConfigError, match=r"rx\[0\].signals.VelocityMps.sign: only sent signals"):
+        load_mapping(write(tmp_path, text))

@@ -20,10 +20,26 @@ signal carries::
 A signal's physical value (in the DBC's units) is ``field * scale * (-1 if invert) *
 (steering_ratio if steering_ratio) * (180/pi if degrees) + offset`` (of ``|field|`` with
 ``absolute``); received values go the other way, and ``sign_from_gear`` makes a speed negative
-while the vehicle reports Reverse. ``map`` turns enum names into the vehicle's codes (and back,
-the first name of a code winning; an enum field carried by several signals, such as low and high
-beam, is received as the highest value they decode to). Unmapped signals are sent at their DBC
-initial value, or the value nearest zero.
+while the vehicle reports Reverse.
+
+Expressions real kits need, on sent signals (each checked at load):
+
+- ``floor = X`` (with ``absolute``): the physical value is at least ``X``, also when the command
+  carries no such field: a rate limit where 0 would mean "no limit" (Raptor's steering rate);
+- ``sign = "positive" | "negative"`` with ``limit = L``: a limit chosen by the sign of the
+  field (an acceleration): its magnitude when it has that sign and is below ``L``, else ``L``
+  (Raptor's speed-mode acceleration and deceleration limits); the vehicle side reads it as a
+  limit, not as the field;
+- ``engaged_only = true`` (with ``value``): the constant only while engaged, neutral otherwise
+  (blocking the driver's stalk and cruise buttons under autonomy).
+
+A message's ``when_disengaged = "zero"`` sends its disengaged frames with every signal neutral
+(constants and floors too) but the multiplexers that fix its layout.
+
+``map`` turns enum names into the vehicle's codes (and back, the first name of a code winning;
+an enum field carried by several signals, such as low and high beam, is received as the highest
+value they decode to). Unmapped signals are sent at their DBC initial value, or the value
+nearest zero.
 
 Fields of sent messages, by command kind: control ``accel_mps2 speed_mps steer_rad
 steer_rate_radps jerk_mps3 rear_steer_rad curvature``; raw ``throttle brake steer rear_steer``;
@@ -142,6 +158,14 @@ class SignalSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     sign_from_gear: bool = False
     """Received: a speed without a sign, negative while the vehicle reports Reverse (sent as
     its magnitude, by the simulated vehicle)."""
+    floor: float | None = None
+    """Sent, with ``absolute``: the physical value is at least this (0 would mean no limit)."""
+    sign: Literal["positive", "negative"] | None = None
+    """Sent, with ``limit``: the field's magnitude when it has this sign and is under the limit,
+    else the limit."""
+    limit: float | None = None
+    engaged_only: bool = False
+    """Sent, with ``value``: the constant only while engaged, neutral otherwise."""
 
 
 class ChecksumSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -163,8 +187,9 @@ class MessageSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     signals: dict[str, str | SignalSpec] = msgspec.field(default_factory=dict)
     stale_after_ms: _Positive | None = None
     """Received: overdue after this long without a good frame (default: 3 cycles)."""
-    when_disengaged: Literal["neutral", "silent"] = "neutral"
-    """Sent: while not engaged send the frame with enable 0 and neutral values, or nothing."""
+    when_disengaged: Literal["neutral", "zero", "silent"] = "neutral"
+    """Sent: while not engaged send the frame with enable 0 and neutral values (constants
+    kept), every signal neutral but the multiplexers (zero), or nothing (silent)."""
 
 
 class PlatformSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -225,6 +250,23 @@ class Binding:
     conversion: Conversion
     sign_from_gear: bool = False
     absolute: bool = False
+    floor: float | None = None
+    """Physical floor of the sent value (``SignalSpec.floor``)."""
+    sign: Literal["positive", "negative"] | None = None
+    limit: float = 0.0
+    """With ``sign``: the field's side and limit (``SignalSpec.sign``)."""
+
+    def field_value(self, value: float | None) -> float | None:
+        """The value the conversion takes: the field's, or the limit a ``sign`` picks."""
+        if self.sign is not None:
+            if value is not None and math.isfinite(value):
+                magnitude = value if self.sign == "positive" else -value
+                if 0 < magnitude < self.limit:
+                    return magnitude
+            return self.limit
+        if value is None:
+            return None
+        return abs(value) if self.absolute or self.sign_from_gear else value
 
 
 @dataclass(frozen=True, slots=True)
@@ -307,6 +349,7 @@ class MessageCodec:
         message: Message,
         bindings: list[Binding],
         constants: dict[str, float],
+        engaged_constants: dict[str, float] | None = None,
     ) -> None:
         self.spec = spec
         self.message = message
@@ -334,8 +377,20 @@ class MessageCodec:
                 # A plain unsigned field: the checksum is written into the bytes directly.
                 self._checksum_bits = _signal_bits(sig)
         self._active = self._active_signals()
-        self._base = {sig.name: _neutral(sig) for sig in self._active} | constants
+        neutral = {sig.name: _neutral(sig) for sig in self._active}
+        self._engaged_constants = engaged_constants or {}
+        # Engaged: constants, floors and the limits a sign picks when the command has no field.
+        self._base = neutral | constants
         self._ranges = {b.signal.name: physical_range(b.signal) for b in bindings}
+        for b in bindings:
+            if b.sign is not None or b.floor is not None:
+                start = self._physical(b, None if b.floor is None else 0.0)
+                if start is not None:
+                    self._base[b.signal.name] = start
+        self._base_disengaged = dict(self._base)
+        if spec.when_disengaged == "zero":
+            muxes = {s.multiplexer_signal for s in self._active if s.multiplexer_signal}
+            self._base_disengaged = neutral | {k: v for k, v in constants.items() if k in muxes}
         self._tolerance = {
             b.signal.name: abs(b.signal.scale) / 2 + 1e-9 for b in bindings if not b.signal.is_float
         }
@@ -370,20 +425,18 @@ class MessageCodec:
 
         Raises :class:`EncodeMismatchError` when the bytes do not decode back to the values.
         """
-        physical = dict(self._base)
+        physical = dict(self._base if enable else self._base_disengaged)
+        if enable:
+            physical.update(self._engaged_constants)
         if self.enable_signal:
             physical[self.enable_signal] = 1.0 if enable else 0.0
         if self.counter_signal:
             physical[self.counter_signal] = float(counter % (1 << self.counter_bits))
         for b in self.bindings:
             value = values.get(b.target)
-            if value is None:
-                continue
-            p = b.conversion.to_physical(abs(value) if b.absolute or b.sign_from_gear else value)
-            if p is None or not math.isfinite(p):
-                continue
-            lo, hi = self._ranges[b.signal.name]
-            physical[b.signal.name] = min(max(lo, p), hi)
+            p = None if value is None else self._physical(b, value)
+            if p is not None:
+                physical[b.signal.name] = p
         if self.checksum_signal:
             physical[self.checksum_signal] = 0.0
         data = self._encode(physical)
@@ -400,6 +453,17 @@ class MessageCodec:
                 data = bytes(frame)
         self._verify(data, physical)
         return data
+
+    def _physical(self, b: Binding, value: float | None) -> float | None:
+        """The physical value a binding sends for a field value (None: nothing to send)."""
+        field = b.field_value(value)
+        p = None if field is None else b.conversion.to_physical(field)
+        if p is None or not math.isfinite(p):
+            return None
+        if b.floor is not None:
+            p = max(p, b.floor)
+        lo, hi = self._ranges[b.signal.name]
+        return min(max(lo, p), hi)
 
     def _encode(self, physical: dict[str, float]) -> bytes:
         try:
@@ -428,8 +492,8 @@ class MessageCodec:
         raw = self._decode(data)
         values: dict[str, float] = {}
         for b in self.bindings:
-            if b.signal.name not in raw:
-                continue
+            if b.signal.name not in raw or b.sign is not None:
+                continue  # a limit picked by the field's sign is not the field
             value = b.conversion.from_physical(raw[b.signal.name])
             if b.conversion.codes is not None and b.target in values:
                 # One enum field in several signals (low and high beam): the highest wins.
@@ -540,6 +604,7 @@ class _Loader:
             self.signal(message, f"{key}.checksum.signal", spec.checksum.signal)
         bindings: list[Binding] = []
         constants: dict[str, float] = {}
+        engaged_constants: dict[str, float] = {}
         allowed = TX_FIELDS[spec.command] if tx and spec.command else RX_TARGETS
         for sig_name, raw_spec in spec.signals.items():
             skey = f"{key}.signals.{sig_name}"
@@ -547,9 +612,10 @@ class _Loader:
             sspec = SignalSpec(field=raw_spec) if isinstance(raw_spec, str) else raw_spec
             if (sspec.field is None) == (sspec.value is None):
                 raise self.error(skey, "give exactly one of field or value")
+            self.expressions(signal, sspec, skey, tx=tx)
             if sspec.value is not None:
                 self.fits(signal, f"{skey}.value", sspec.value, "value", dbc_range=True)
-                constants[sig_name] = sspec.value
+                (engaged_constants if sspec.engaged_only else constants)[sig_name] = sspec.value
                 continue
             target = sspec.field
             assert target is not None  # noqa: S101 (checked just above)
@@ -567,9 +633,41 @@ class _Loader:
                     self.conversion(signal, sspec, target, skey, platform),
                     sign_from_gear=sspec.sign_from_gear,
                     absolute=sspec.absolute,
+                    floor=sspec.floor,
+                    sign=sspec.sign,
+                    limit=sspec.limit or 0.0,
                 )
             )
-        return MessageCodec(spec, message, bindings, constants)
+        return MessageCodec(spec, message, bindings, constants, engaged_constants)
+
+    def expressions(self, signal: Signal, spec: SignalSpec, key: str, *, tx: bool) -> None:
+        """Check a signal's expressions: each needs its companions and fits the signal."""
+        used = [
+            name
+            for name, on in (
+                ("floor", spec.floor is not None),
+                ("sign", spec.sign is not None),
+                ("limit", spec.limit is not None),
+                ("engaged_only", spec.engaged_only),
+            )
+            if on
+        ]
+        if used and not tx:
+            raise self.error(f"{key}.{used[0]}", "only sent signals have this key")
+        if spec.floor is not None:
+            if not spec.absolute or spec.field is None:
+                raise self.error(f"{key}.floor", "a floor needs a field and absolute = true")
+            self.fits(signal, f"{key}.floor", spec.floor, "floor", dbc_range=True)
+        if (spec.sign is None) != (spec.limit is None):
+            missing = "limit" if spec.limit is None else "sign"
+            raise self.error(f"{key}.{used[0]}", f"sign and limit go together: give {missing}")
+        if spec.limit is not None:
+            if spec.field is None or spec.absolute or spec.map is not None:
+                raise self.error(f"{key}.limit", "sign/limit need a number field, not absolute")
+            if not spec.limit > 0:
+                raise self.error(f"{key}.limit", f"must be > 0, got {spec.limit:g}")
+        if spec.engaged_only and spec.value is None:
+            raise self.error(f"{key}.engaged_only", "engaged_only needs a value")
 
     def conversion(
         self, signal: Signal, spec: SignalSpec, target: str, key: str, platform: PlatformSpec

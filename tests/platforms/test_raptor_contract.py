@@ -1,0 +1,184 @@
+"""The Raptor kit's frames against the rules of Autoware.Auto's ne_raptor_interface, as literals.
+
+Each rule is restated here from the C++ driver (``ne_raptor_interface.cpp``), not from
+vigateway's mapping: for a sweep of commands through the safety state machine and the Raptor
+platform, the frames on the bus (decoded with New Eagle's DBC) carry what the C++ would send.
+Where vigateway differs on purpose, the test says so.
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from collections.abc import Iterator
+
+import can
+import cantools
+import pytest
+
+from vigateway.messages import (
+    AckermannControlCommand,
+    AckermannLateralCommand,
+    Gear,
+    LongitudinalCommand,
+    Mode,
+    VehicleControlCommand,
+    VehicleStateCommand,
+)
+from vigateway.safety import SafetyStateMachine
+
+from .rig import RAPTOR_DBC, Rig
+
+pytestmark = pytest.mark.skipif(
+    not RAPTOR_DBC.exists(), reason=f"{RAPTOR_DBC} is absent (the shared real-data folder)"
+)
+
+ACCEL_LIMIT = 3.0  # the safety core's accel_limits, which the C++ takes as its own
+JERK_LIMIT = 1.0  # acceleration_positive_jerk_limit, deceleration_negative_jerk_limit
+MAX_STEER_ANGLE = 470.0  # deg; the C++ sends it as the steering-wheel rate limit too
+
+
+def cpp_speed(v: float, gear: int) -> float:
+    """AKit_SpeedReq: 0 when the speed's sign disagrees with the gear, else |v|."""
+    if (gear == Gear.DRIVE and v < 0) or (gear == Gear.REVERSE and v > 0):
+        return 0.0
+    return abs(v)
+
+
+def cpp_accel_limit(a: float) -> float:
+    """AKit_SpeedModeAccelLim: the commanded acceleration inside (0, limit), else the limit."""
+    return a if 0 < a < ACCEL_LIMIT else ACCEL_LIMIT
+
+
+def cpp_decel_limit(a: float) -> float:
+    """AKit_SpeedModeDecelLim: |a| for a inside (-limit, 0), else the limit."""
+    return abs(a) if -ACCEL_LIMIT < a < 0 else ACCEL_LIMIT
+
+
+class Kit:
+    """The Raptor platform behind the safety state machine, a simulated kit, a bus listener."""
+
+    def __init__(self) -> None:
+        channel = f"raptor-{uuid.uuid4().hex}"
+        self.rig = Rig("raptor", channel=channel)
+        self.listener = can.Bus(interface="virtual", channel=channel)
+        self.db = cantools.database.load_file(str(RAPTOR_DBC), strict=False)
+        self.sm = SafetyStateMachine()
+        self.latest: dict[int, bytes] = {}
+
+    def close(self) -> None:
+        self.listener.shutdown()
+        self.rig.close()
+
+    def step(self, control: object, state: VehicleStateCommand | None = None, n: int = 1) -> None:
+        """Make ``control`` safe as the gateway does, then send it for ``n`` cycles."""
+        p = self.rig.platform
+        for _ in range(n):
+            if p.odometry is not None:
+                self.sm.update(p.odometry.value, p.state_report.value if p.state_report else None)
+            safe = self.sm.compute_safe_commands(control, state)  # type: ignore[type-var]
+            self.rig.cycle(safe.control, safe.state)
+
+    def last(self, message: str) -> dict[str, float]:
+        """The signals of the newest ``message`` frame the gateway sent."""
+        while (msg := self.listener.recv(timeout=0)) is not None:
+            self.latest[msg.arbitration_id] = bytes(msg.data)
+        frame_id = self.db.get_message_by_name(message).frame_id
+        assert frame_id in self.latest, f"no {message} frame"
+        decoded = self.db.decode_message(frame_id, self.latest[frame_id], decode_choices=False)
+        assert isinstance(decoded, dict)
+        return decoded
+
+    def engage(self, gear: Gear) -> None:
+        self.rig.platform.handle_mode_change_request(Mode.AUTONOMOUS)
+        self.step(ack(0.0, 0.0), VehicleStateCommand(gear=gear), n=60)
+        assert self.rig.platform.engaged
+        assert self.rig.ecu.model.gear == gear
+
+
+def ack(speed: float, accel: float, rate: float = 0.0) -> AckermannControlCommand:
+    return AckermannControlCommand(
+        lateral=AckermannLateralCommand(steering_tire_angle=0.0, steering_tire_rotation_rate=rate),
+        longitudinal=LongitudinalCommand(speed=speed, acceleration=accel),
+    )
+
+
+@pytest.fixture
+def kit() -> Iterator[Kit]:
+    k = Kit()
+    yield k
+    k.close()
+
+
+@pytest.mark.parametrize("gear", [Gear.DRIVE, Gear.REVERSE])
+@pytest.mark.parametrize("speed", [-2.0, -0.5, 0.0, 0.5, 2.0])
+def test_the_speed_request_follows_the_gear(kit: Kit, gear: Gear, speed: float) -> None:
+    kit.engage(gear)
+    kit.step(ack(speed, 0.5))
+    sent = kit.last("AKit_AccelPdlRequest")
+    assert sent["AKit_SpeedReq"] == pytest.approx(cpp_speed(speed, gear), abs=0.005)
+    assert sent["AKit_AccelPdlEnblReq"] == 1
+
+
+@pytest.mark.parametrize("accel", [-4.0, -3.0, -1.5, -0.2, 0.0, 0.2, 1.5, 3.0, 4.0])
+def test_accel_and_decel_limits_follow_the_commanded_acceleration(kit: Kit, accel: float) -> None:
+    kit.engage(Gear.DRIVE)
+    kit.step(ack(2.0, accel))
+    clamped = min(max(accel, -3.0), 3.0)  # the safety core's clamp comes first
+    up = kit.last("AKit_AccelPdlRequest")
+    down = kit.last("AKit_BrakeRequest")
+    assert up["AKit_SpeedModeAccelLim"] == pytest.approx(cpp_accel_limit(clamped), abs=0.05)
+    assert down["AKit_SpeedModeDecelLim"] == pytest.approx(cpp_decel_limit(clamped), abs=0.05)
+    assert up["AKit_SpeedModePosJerkLim"] == pytest.approx(JERK_LIMIT)
+    assert down["AKit_SpeedModeNegJerkLim"] == pytest.approx(JERK_LIMIT)
+
+
+@pytest.mark.parametrize(
+    "command",
+    [ack(2.0, 0.5, rate=0.0), VehicleControlCommand(long_accel_mps2=0.5, velocity_mps=2.0)],
+    ids=["ackermann-rate-0", "basic-no-rate"],
+)
+def test_the_steering_rate_limit_is_never_zero(kit: Kit, command: object) -> None:
+    kit.engage(Gear.DRIVE)
+    kit.step(command)
+    sent = kit.last("AKit_SteeringRequest")
+    assert sent["AKit_SteeringWhlAngleVelocityLim"] == pytest.approx(MAX_STEER_ANGLE, abs=5)
+
+
+def test_a_faster_requested_steering_rate_is_kept(kit: Kit) -> None:
+    # vigateway differs on purpose: the C++ always sends 470 deg/s; a stack that asks for a
+    # faster wheel (within the safety core's 0.6 rad/s of tire angle) gets it.
+    kit.engage(Gear.DRIVE)
+    kit.step(ack(2.0, 0.5, rate=0.6))
+    sent = kit.last("AKit_SteeringRequest")
+    ratio = kit.rig.platform.mapping.platform.steering_ratio
+    expected = round(0.6 * ratio * 180 / math.pi / 10) * 10  # the signal's 10 deg/s steps
+    assert sent["AKit_SteeringWhlAngleVelocityLim"] == pytest.approx(expected, abs=10)
+
+
+def test_the_driver_stalk_and_cruise_buttons_are_blocked_only_while_engaged(kit: Kit) -> None:
+    kit.step(ack(0.0, 0.0))
+    before = kit.last("AKit_OtherActuators")
+    kit.engage(Gear.DRIVE)
+    kit.step(ack(0.0, 0.0))
+    engaged = kit.last("AKit_OtherActuators")
+    names = ("AKit_BlockBasicCruiseCtrlBtns", "AKit_BlockAdapCruiseCtrlBtns")
+    for name in (*names, "AKit_BlockTurnSigStalkInpts"):
+        assert before[name] == 0
+        assert engaged[name] == 1
+
+
+def test_disengaged_control_frames_carry_neutral_limits(kit: Kit) -> None:
+    kit.step(ack(2.0, 1.0))  # never engaged
+    up = kit.last("AKit_AccelPdlRequest")
+    down = kit.last("AKit_BrakeRequest")
+    steer = kit.last("AKit_SteeringRequest")
+    assert up["AKit_AccelPdlEnblReq"] == 0
+    assert up["AKit_SpeedReq"] == 0
+    assert up["AKit_SpeedModeAccelLim"] == 0
+    assert up["AKit_SpeedModePosJerkLim"] == 0
+    assert down["AKit_SpeedModeDecelLim"] == 0
+    assert steer["AKit_SteeringWhlAngleVelocityLim"] == 0
+    # vigateway differs on purpose: the request types are multiplexers that fix each frame's
+    # layout, and stay (New Eagle's driver zeroes them too).
+    assert up["AKit_AccelReqType"] == 2
