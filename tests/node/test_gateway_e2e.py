@@ -349,3 +349,18 @@ async def test_an_authenticated_link(tmp_path: Path) -> None:
         finally:
             signed.close()
             wrong.close()
+
+
+async def test_a_driver_override_is_a_critical_stop_until_engaged_again() -> None:
+    async with running() as rig, rig.streaming():
+        rig.engage()
+        await rig.until(lambda: rig.gateway.platform.engaged, 10)
+        rig.ecu.model.driver_override = True
+        await rig.until(lambda: StopReason.VEHICLE_FAULT in rig.gateway.supervisor.critical, 10)
+        assert rig.gateway.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)
+        assert not rig.gateway.platform.engaged
+        rig.ecu.model.driver_override = False
+        await rig.until(lambda: not rig.gateway.supervisor.critical, 10)
+        rig.engage()
+        await rig.until(lambda: rig.gateway.supervisor.phase is Phase.ACTIVE, 10)
+        await rig.until(lambda: rig.gateway.platform.engaged, 10)

@@ -322,3 +322,24 @@ def test_expressions_on_received_signals_are_refused(tmp_path: Path) -> None:
     )
     with pytest.raises(ConfigError, match=r"rx\[0\].signals.VelocityMps.sign: only sent signals"):
         load_mapping(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = { field = "accel_mps2", disengage = true }',
+            "tx[0].signals.AccelCmd.disengage",
+        ),
+        (
+            'signals.VelocityMps = "odometry.velocity_mps"',
+            'signals.VelocityMps = { field = "odometry.velocity_mps", disengage = true }',
+            "rx[0].signals.VelocityMps.disengage",
+        ),
+    ],
+)
+def test_only_received_fault_bits_disengage(tmp_path: Path, old: str, new: str, key: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_mapping(write(tmp_path, GOOD.replace(old, new)))
+    assert f"{key}: only received fault.<name> signals disengage" in str(info.value)

@@ -182,3 +182,38 @@ def test_disengaged_control_frames_carry_neutral_limits(kit: Kit) -> None:
     # vigateway differs on purpose: the request types are multiplexers that fix each frame's
     # layout, and stay (New Eagle's driver zeroes them too).
     assert up["AKit_AccelReqType"] == 2
+
+
+def test_a_kit_that_is_not_ready_never_engages(kit: Kit) -> None:
+    kit.rig.ecu.faults.reported["dbw.ready"] = 0.0
+    kit.rig.platform.handle_mode_change_request(Mode.AUTONOMOUS)
+    kit.step(ack(0.0, 0.0), VehicleStateCommand(gear=Gear.DRIVE), n=20)
+    assert not kit.rig.platform.engaged  # the enable is dropped after the debounce
+    assert kit.last("AKit_AccelPdlRequest")["AKit_AccelPdlEnblReq"] == 0
+
+
+@pytest.mark.parametrize("fault", ["dbw", "brake", "accelerator", "steering", "driver_override"])
+def test_a_kit_fault_or_a_driver_override_disengages(kit: Kit, fault: str) -> None:
+    kit.engage(Gear.DRIVE)
+    target = "dbw.driver_override" if fault == "driver_override" else f"fault.{fault}"
+    kit.rig.ecu.faults.reported[target] = 1.0
+    kit.step(ack(2.0, 0.5), n=3)
+    assert kit.rig.platform.vehicle_faults() == (fault,)
+    assert not kit.rig.platform.engaged
+    assert kit.last("AKit_AccelPdlRequest")["AKit_AccelPdlEnblReq"] == 0
+    kit.rig.ecu.faults.reported.clear()
+    kit.step(ack(2.0, 0.5), n=3)
+    assert kit.rig.platform.vehicle_faults() == ()
+    assert not kit.rig.platform.engaged  # until the stack engages again
+    kit.engage(Gear.DRIVE)
+
+
+def test_a_gear_fault_is_recorded_not_disengaging(kit: Kit) -> None:
+    kit.engage(Gear.DRIVE)
+    kit.rig.ecu.faults.reported["fault.gear"] = 1.0
+    kit.step(ack(2.0, 0.5), n=3)
+    assert kit.rig.platform.vehicle_faults() == ()
+    assert kit.rig.platform.engaged
+    extras = kit.rig.platform.extras
+    assert extras is not None
+    assert extras.value.faults["gear"]

@@ -257,3 +257,10 @@ def test_stale_reports_before_the_first_report_wait_for_the_startup_timeout() ->
     assert tick(sup, 5000, stale_reports=True, reports_seen=False) is Phase.ACTIVE
     assert tick(sup, 5000.001, stale_reports=True, reports_seen=False) is Phase.STOPPING
     assert sup.reason is StopReason.STALE_VEHICLE
+
+
+def test_a_vehicle_fault_is_critical(sup: Supervisor) -> None:
+    sup.command(T0)
+    assert tick(sup, 10, vehicle_fault=True) is Phase.STOPPING
+    assert sup.reason is StopReason.VEHICLE_FAULT
+    assert StopReason.VEHICLE_FAULT in sup.critical

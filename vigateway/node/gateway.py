@@ -621,6 +621,7 @@ class Gateway:
             reports_seen=self.platform.odometry is not None,
             bus_ok=self._bus_ok and not self.bus.gone and self.bus_health.critical(now_ns) is None,
             foreign_sender=self._foreign(now_ns),
+            vehicle_fault=bool(self.platform.vehicle_faults()),
         )
         if phase is not self.phase:
             level = self.log.warning if phase in (Phase.STOPPING, Phase.HOLDING) else self.log.info

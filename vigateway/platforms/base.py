@@ -166,6 +166,14 @@ class PlatformInterface(ABC):
     def counters(self) -> dict[str, int]:
         """Counts of what was rejected or ignored, by reason."""
 
+    def vehicle_faults(self) -> tuple[str, ...]:
+        """The faults and driver overrides the vehicle reports now that end automation.
+
+        A platform that reports any has disengaged the vehicle; the gateway treats them as
+        critical (the safe stop, and control back only after an engage). None by default.
+        """
+        return ()
+
 
 _REGISTRY: dict[str, type[PlatformInterface]] = {}
 

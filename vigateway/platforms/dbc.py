@@ -156,6 +156,8 @@ class DbcPlatform(PlatformInterface):
             for c in mapping.rx
         }
         self._fields: dict[str, float] = {}
+        self._disengaging = tuple(b.target for c in mapping.rx for b in c.bindings if b.disengage)
+        self._faults: tuple[str, ...] = ()
         self._odometry: Stamped[VehicleOdometry] | None = None
         self._state: Stamped[VehicleStateReport] | None = None
         self._extras: Stamped[PlatformExtras] | None = None
@@ -454,7 +456,6 @@ class DbcPlatform(PlatformInterface):
 
     def _publish_extras(self, values: dict[str, float], now_ns: int) -> None:
         f = self._fields
-        previous_override = self._extras.value.driver_override if self._extras else False
         extras = PlatformExtras(
             dbw_engaged=bool(round(f.get("dbw.engaged", 0.0))),
             driver_override=bool(round(f.get("dbw.driver_override", 0.0))),
@@ -462,12 +463,26 @@ class DbcPlatform(PlatformInterface):
             values={k[6:]: v for k, v in f.items() if k.startswith("extra.")},
         )
         self._extras = Stamped(extras, now_ns)
-        if extras.driver_override and not previous_override:
-            # The driver took over: stay disengaged until the stack engages again.
-            self._counts["driver_override"] += 1
+        faults = tuple(t[6:] for t in self._disengaging if round(f.get(t, 0.0)))
+        if extras.driver_override:
+            faults += ("driver_override",)
+        for name in set(faults) - set(self._faults):
+            # The driver took over, or the kit faulted: disengaged until the stack engages again.
+            self._counts[name if name == "driver_override" else f"fault_{name}"] += 1
             self._dbw.user_request(enable=False)
-        if "dbw.engaged" in values:
+        self._faults = faults
+        if "dbw.ready" in self._fields:
+            # The kit's own rule: ready to be enabled, and no driver taking over.
+            if "dbw.ready" in values or "dbw.driver_override" in values:
+                self._dbw.dbw_feedback(
+                    enabled=bool(round(f["dbw.ready"])) and not extras.driver_override
+                )
+        elif "dbw.engaged" in values:
             self._dbw.dbw_feedback(enabled=extras.dbw_engaged)
+
+    def vehicle_faults(self) -> tuple[str, ...]:
+        """The faults with ``disengage`` set, and a driver override, reported now."""
+        return self._faults
 
 
 @register_platform("dbc")

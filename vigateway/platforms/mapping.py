@@ -33,6 +33,11 @@ Expressions real kits need, on sent signals (each checked at load):
 - ``engaged_only = true`` (with ``value``): the constant only while engaged, neutral otherwise
   (blocking the driver's stalk and cruise buttons under autonomy).
 
+On received signals, ``disengage = true`` makes a ``fault.<name>`` bit end automation: while it
+is set the platform disengages and the gateway stops the car (``vehicle_fault``, critical), as a
+driver override does. ``dbw.ready`` (the kit could be enabled) makes the enable handshake's
+feedback "ready and no driver override" instead of ``dbw.engaged``.
+
 A message's ``when_disengaged = "zero"`` sends its disengaged frames with every signal neutral
 (constants and floors too) but the multiplexers that fix its layout.
 
@@ -111,6 +116,7 @@ RX_TARGETS = frozenset(
         "state.mode",
         "state.fuel",
         "dbw.engaged",
+        "dbw.ready",
         "dbw.driver_override",
     }
 )
@@ -166,6 +172,9 @@ class SignalSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     limit: float | None = None
     engaged_only: bool = False
     """Sent, with ``value``: the constant only while engaged, neutral otherwise."""
+    disengage: bool = False
+    """Received, a ``fault.<name>`` bit: while it is set the vehicle is disengaged and the
+    gateway stops the car (a critical fault)."""
 
 
 class ChecksumSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -255,6 +264,8 @@ class Binding:
     sign: Literal["positive", "negative"] | None = None
     limit: float = 0.0
     """With ``sign``: the field's side and limit (``SignalSpec.sign``)."""
+    disengage: bool = False
+    """A received fault bit that ends automation (``SignalSpec.disengage``)."""
 
     def field_value(self, value: float | None) -> float | None:
         """The value the conversion takes: the field's, or the limit a ``sign`` picks."""
@@ -636,6 +647,7 @@ class _Loader:
                     floor=sspec.floor,
                     sign=sspec.sign,
                     limit=sspec.limit or 0.0,
+                    disengage=sspec.disengage,
                 )
             )
         return MessageCodec(spec, message, bindings, constants, engaged_constants)
@@ -654,6 +666,8 @@ class _Loader:
         ]
         if used and not tx:
             raise self.error(f"{key}.{used[0]}", "only sent signals have this key")
+        if spec.disengage and (tx or not (spec.field or "").startswith("fault.")):
+            raise self.error(f"{key}.disengage", "only received fault.<name> signals disengage")
         if spec.floor is not None:
             if not spec.absolute or spec.field is None:
                 raise self.error(f"{key}.floor", "a floor needs a field and absolute = true")

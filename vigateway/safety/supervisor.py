@@ -6,6 +6,7 @@ Phases::
     ACTIVE --no command for command_timeout_ms--------------> STOPPING (stale_commands)
     any    --vehicle reports stale / bus failing------------> STOPPING (critical)
     any    --another node sends our command ids-------------> STOPPING (critical)
+    any    --the vehicle reports a fault or a driver override--> STOPPING (critical)
     any    --stop() (shutdown, a violation)-----------------> STOPPING
     STOPPING --profile reached standstill-------------------> HOLDING (brake hold, hazards)
     STOPPING/HOLDING --resume rule--------------------------> ACTIVE
@@ -58,6 +59,9 @@ class StopReason(StrEnum):
     BUS_ERROR = "bus_error"
     FOREIGN_SENDER = "foreign_sender"
     """Frames with the gateway's own command ids that it did not send (a second sender)."""
+    VEHICLE_FAULT = "vehicle_fault"
+    """The vehicle reports a fault of its DBW system, or a driver taking over (the platform
+    has disengaged it)."""
     VIOLATION = "safety_violation"
     SHUTDOWN = "shutdown"
     GATEWAY_ERROR = "gateway_error"
@@ -66,7 +70,14 @@ class StopReason(StrEnum):
 
 FINAL = frozenset({StopReason.SHUTDOWN, StopReason.GATEWAY_ERROR})
 """Stops that never resume: the gateway is ending."""
-CRITICAL = frozenset({StopReason.STALE_VEHICLE, StopReason.BUS_ERROR, StopReason.FOREIGN_SENDER})
+CRITICAL = frozenset(
+    {
+        StopReason.STALE_VEHICLE,
+        StopReason.BUS_ERROR,
+        StopReason.FOREIGN_SENDER,
+        StopReason.VEHICLE_FAULT,
+    }
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +181,7 @@ class Supervisor:
         reports_seen: bool,
         bus_ok: bool,
         foreign_sender: bool = False,
+        vehicle_fault: bool = False,
     ) -> Phase:
         """Take the state of things at ``now_ns``; return the phase to act on."""
         self._reports_seen = self._reports_seen or reports_seen
@@ -181,6 +193,8 @@ class Supervisor:
             self._conditions.add(StopReason.BUS_ERROR)
         if foreign_sender:
             self._conditions.add(StopReason.FOREIGN_SENDER)
+        if vehicle_fault:
+            self._conditions.add(StopReason.VEHICLE_FAULT)
         for condition in sorted(self._conditions):
             self.stop(condition, now_ns, motion)
         if self.phase is Phase.ACTIVE:

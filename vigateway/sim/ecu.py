@@ -50,6 +50,8 @@ class Faults:
     frozen: set[str] = field(default_factory=set)
     bad_checksum: set[str] = field(default_factory=set)
     skip_counter: set[str] = field(default_factory=set)
+    reported: dict[str, float] = field(default_factory=dict)
+    """Report targets held at a value (``{"fault.brake": 1.0}``, ``{"dbw.ready": 0.0}``)."""
 
 
 class SimEcu:
@@ -146,6 +148,7 @@ class SimEcu:
             "state.fuel": round(m.fuel_pct),
             "state.mode": float(ReportedMode.AUTONOMOUS if m.dbw_engaged else ReportedMode.MANUAL),
             "dbw.engaged": float(m.dbw_engaged),
+            "dbw.ready": 1.0,  # the simulated kit is always ready to be enabled
             "dbw.driver_override": float(m.driver_override),
         }
         for codec in self.mapping.rx:
@@ -154,6 +157,7 @@ class SimEcu:
                     values[target] = m.wheel_speed_radps
                 else:
                     values.setdefault(target, 0.0)
+        values.update(self.faults.reported)
         return values
 
     def due_reports(self, now_ns: int) -> list[can.Message]:
