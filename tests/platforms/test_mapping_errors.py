@@ -343,3 +343,21 @@ def test_only_received_fault_bits_disengage(tmp_path: Path, old: str, new: str, 
     with pytest.raises(ConfigError) as info:
         load_mapping(write(tmp_path, GOOD.replace(old, new)))
     assert f"{key}: only received fault.<name> signals disengage" in str(info.value)
+
+
+def test_sign_from_names_received_targets(tmp_path: Path) -> None:
+    text = GOOD.replace(
+        'signals.VelocityMps = "odometry.velocity_mps"',
+        'signals.VelocityMps = { field = "odometry.velocity_mps", sign_from = ["extra.wheels"] }',
+    )
+    with pytest.raises(ConfigError) as info:
+        load_mapping(write(tmp_path, text))
+    assert "rx[0].signals.VelocityMps.sign_from: no received signal carries 'extra.wheels'" in str(
+        info.value
+    )
+    tx = GOOD.replace(
+        'signals.AccelCmd = "accel_mps2"',
+        'signals.AccelCmd = { field = "accel_mps2", sign_from = ["x"] }',
+    )
+    with pytest.raises(ConfigError, match=r"AccelCmd.sign_from: only a received odometry"):
+        load_mapping(write(tmp_path, tx))

@@ -217,3 +217,42 @@ def test_a_gear_fault_is_recorded_not_disengaging(kit: Kit) -> None:
     extras = kit.rig.platform.extras
     assert extras is not None
     assert extras.value.faults["gear"]
+
+
+WHEELS = [f"extra.wheel_speed_{w}_radps" for w in ("fl", "fr", "rl", "rr")]
+
+
+@pytest.mark.parametrize(
+    ("gear", "wheels", "velocity"),
+    [
+        (Gear.DRIVE, [-2.0] * 4, -0.5),  # rolling back in Drive reads as backwards
+        (Gear.REVERSE, [2.0] * 4, 0.5),  # rolling forward in Reverse reads as forwards
+        (Gear.DRIVE, [2.0, 2.0, -2.0, 2.0], 0.5),  # wheels disagree: the gear's sign
+        (Gear.REVERSE, [0.0] * 4, -0.5),  # wheels still: the gear's sign
+    ],
+)
+def test_the_direction_of_travel_comes_from_the_wheels(
+    kit: Kit, gear: Gear, wheels: list[float], velocity: float
+) -> None:
+    kit.engage(gear)
+    reported = kit.rig.ecu.faults.reported
+    reported.update(dict(zip(WHEELS, wheels, strict=True)))
+    reported["odometry.velocity_mps"] = 0.5
+    kit.step(ack(0.0, 0.0), n=3)
+    odometry = kit.rig.platform.odometry
+    assert odometry is not None
+    assert odometry.value.velocity_mps == pytest.approx(velocity, abs=0.01)
+
+
+def test_the_reported_speed_is_in_metres_per_second(kit: Kit) -> None:
+    # vigateway differs on purpose: the C++ multiplies DBW_MiscVehicleSpeed by km/h -> m/s,
+    # but the DBC gives the signal in m/s.
+    assert kit.db.get_message_by_name("DBW_Misc").get_signal_by_name(
+        "DBW_MiscVehicleSpeed"
+    ).unit in ("m/s", "mps")
+    kit.engage(Gear.DRIVE)
+    kit.rig.ecu.faults.reported["odometry.velocity_mps"] = 5.0
+    kit.step(ack(0.0, 0.0), n=3)
+    odometry = kit.rig.platform.odometry
+    assert odometry is not None
+    assert odometry.value.velocity_mps == pytest.approx(5.0, abs=0.01)

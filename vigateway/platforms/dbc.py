@@ -158,6 +158,10 @@ class DbcPlatform(PlatformInterface):
         self._fields: dict[str, float] = {}
         self._disengaging = tuple(b.target for c in mapping.rx for b in c.bindings if b.disengage)
         self._faults: tuple[str, ...] = ()
+        self._speed_binding = next(
+            (b for c in mapping.rx for b in c.bindings if b.target == "odometry.velocity_mps"),
+            None,
+        )
         self._odometry: Stamped[VehicleOdometry] | None = None
         self._state: Stamped[VehicleStateReport] | None = None
         self._extras: Stamped[PlatformExtras] | None = None
@@ -418,12 +422,7 @@ class DbcPlatform(PlatformInterface):
                 now_ns,
             )
         if any(t.startswith("odometry.") for t in targets):
-            velocity = f.get("odometry.velocity_mps", 0.0)
-            signless = any(
-                b.sign_from_gear for b in codec.bindings if b.target == "odometry.velocity_mps"
-            )
-            if signless and round(f.get("state.gear", 0)) == Gear.REVERSE:
-                velocity = -abs(velocity)
+            velocity = self._velocity()
             self._odometry = Stamped(
                 VehicleOdometry(
                     stamp_ns=now_ns,
@@ -435,6 +434,26 @@ class DbcPlatform(PlatformInterface):
             )
         if any(t.split(".")[0] in ("dbw", "fault", "extra") for t in targets):
             self._publish_extras(values, now_ns)
+
+    def _velocity(self) -> float:
+        """The measured speed, its sign from the wheels or the gear where the signal has none.
+
+        Whichever report brought new odometry (the speed's, or the steering's), the sign rule
+        is the speed signal's.
+        """
+        f = self._fields
+        velocity = f.get("odometry.velocity_mps", 0.0)
+        speed = self._speed_binding
+        if speed is None or not (speed.sign_from or speed.sign_from_gear):
+            return velocity
+        wheels = [f.get(t) for t in speed.sign_from]
+        if wheels and all(w is not None and w >= 0 for w in wheels) and any(wheels):
+            return abs(velocity)
+        if wheels and all(w is not None and w <= 0 for w in wheels) and any(wheels):
+            return -abs(velocity)
+        if speed.sign_from_gear and round(f.get("state.gear", 0)) == Gear.REVERSE:
+            return -abs(velocity)
+        return abs(velocity)
 
     def _mode(self) -> int:
         """The reported mode, or one that follows the DBW engaged bit when none is mapped."""

@@ -35,8 +35,11 @@ Expressions real kits need, on sent signals (each checked at load):
 
 On received signals, ``disengage = true`` makes a ``fault.<name>`` bit end automation: while it
 is set the platform disengages and the gateway stops the car (``vehicle_fault``, critical), as a
-driver override does. ``dbw.ready`` (the kit could be enabled) makes the enable handshake's
-feedback "ready and no driver override" instead of ``dbw.engaged``.
+driver override does. ``sign_from = [targets]`` on ``odometry.velocity_mps`` takes a signless
+speed's direction from other received values, the wheel speeds, when they all agree (a car
+rolling back in Drive reads as backwards), else from the gear (``sign_from_gear``).
+``dbw.ready`` (the kit could be enabled) makes the enable handshake's feedback "ready and no
+driver override" instead of ``dbw.engaged``.
 
 A message's ``when_disengaged = "zero"`` sends its disengaged frames with every signal neutral
 (constants and floors too) but the multiplexers that fix its layout.
@@ -175,6 +178,9 @@ class SignalSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     disengage: bool = False
     """Received, a ``fault.<name>`` bit: while it is set the vehicle is disengaged and the
     gateway stops the car (a critical fault)."""
+    sign_from: list[str] | None = None
+    """Received, a speed without a sign: the sign of these received targets (the wheel speeds)
+    when they agree; when they do not (or all are 0), the gear's with ``sign_from_gear``."""
 
 
 class ChecksumSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -266,6 +272,8 @@ class Binding:
     """With ``sign``: the field's side and limit (``SignalSpec.sign``)."""
     disengage: bool = False
     """A received fault bit that ends automation (``SignalSpec.disengage``)."""
+    sign_from: tuple[str, ...] = ()
+    """Received targets whose agreeing sign is this speed's (``SignalSpec.sign_from``)."""
 
     def field_value(self, value: float | None) -> float | None:
         """The value the conversion takes: the field's, or the limit a ``sign`` picks."""
@@ -648,6 +656,7 @@ class _Loader:
                     sign=sspec.sign,
                     limit=sspec.limit or 0.0,
                     disengage=sspec.disengage,
+                    sign_from=tuple(sspec.sign_from or ()),
                 )
             )
         return MessageCodec(spec, message, bindings, constants, engaged_constants)
@@ -668,6 +677,8 @@ class _Loader:
             raise self.error(f"{key}.{used[0]}", "only sent signals have this key")
         if spec.disengage and (tx or not (spec.field or "").startswith("fault.")):
             raise self.error(f"{key}.disengage", "only received fault.<name> signals disengage")
+        if spec.sign_from is not None and (tx or spec.field != "odometry.velocity_mps"):
+            raise self.error(f"{key}.sign_from", "only a received odometry.velocity_mps takes it")
         if spec.floor is not None:
             if not spec.absolute or spec.field is None:
                 raise self.error(f"{key}.floor", "a floor needs a field and absolute = true")
@@ -779,4 +790,11 @@ def load_mapping(path: str | Path, dbc: str | Path | None = None) -> VehicleMapp
         loader.codec(db, m, f"rx[{i}]", tx=False, platform=spec.platform)
         for i, m in enumerate(spec.rx)
     )
+    received = {b.target for c in rx for b in c.bindings}
+    for i, codec in enumerate(rx):
+        for b in codec.bindings:
+            missing = [t for t in b.sign_from if t not in received]
+            if missing:
+                key = f"rx[{i}].signals.{b.signal.name}.sign_from"
+                raise loader.error(key, f"no received signal carries {missing[0]!r}")
     return VehicleMapping(path, dbc_path, spec.platform, tx, rx)
