@@ -256,3 +256,40 @@ def test_the_reported_speed_is_in_metres_per_second(kit: Kit) -> None:
     odometry = kit.rig.platform.odometry
     assert odometry is not None
     assert odometry.value.velocity_mps == pytest.approx(5.0, abs=0.01)
+
+
+def _report(kit: Kit, message: str, **values: float) -> None:
+    """One report frame with raw values, straight into the gateway's platform."""
+    msg = kit.db.get_message_by_name(message)
+    full = {s.name: 0 for s in msg.signals} | values
+    data = msg.encode(full, scaling=True, strict=False)
+    frame = can.Message(arbitration_id=msg.frame_id, is_extended_id=True, data=data)
+    kit.rig.now_ns += 20_000_000
+    kit.rig.platform.update(frame, kit.rig.now_ns)
+
+
+def test_reports_read_as_the_kit_means_them() -> None:
+    kit = Kit()  # a platform that has heard nothing yet: no counter to follow
+    try:
+        p = kit.rig.platform
+        rpt = "DBW_OtherActuatorsReport"
+        _report(kit, rpt, DBW_HornState=1, DBW_LowBeamState=2, DBW_HighBeamState=2)
+        assert p.state_report is not None
+        assert p.state_report.value.horn is True
+        assert p.state_report.value.headlight == 3  # HIGH: the high beam is reported
+        _report(kit, rpt, DBW_OtherActRollingCntr=1, DBW_HornState=3, DBW_LowBeamState=3)
+        state = p.state_report.value
+        assert state.horn is True  # "SNA": unknown, the last state kept (it used to read as on)
+        assert p.counters["unknown_state.horn"] == 1
+        assert state.headlight == 1  # a faulted low beam is not HIGH: OFF from the high beam
+        _report(kit, "DBW_BrakeReport", DBW_BrakeParkingBrkStatus=2)
+        assert p.state_report.value.hand_brake is True
+        _report(kit, "DBW_BrakeReport", DBW_BrakeRollingCntr=1, DBW_BrakeParkingBrkStatus=1)
+        assert p.state_report.value.hand_brake is False
+    finally:
+        kit.close()
+
+
+def test_the_build_number_is_sent_as_the_cpp_does(kit: Kit) -> None:
+    kit.step(ack(0.0, 0.0))
+    assert kit.last("AKit_GlobalEnbl")["AKit_SoftwareBuildNumber"] == 0xFFFF

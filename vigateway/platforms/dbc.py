@@ -14,6 +14,7 @@ default three cycles) or when ``max_rejections`` frames of it in a row were reje
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -416,8 +417,8 @@ class DbcPlatform(PlatformInterface):
                     wiper=self._enum("state.wiper", 1),
                     gear=self._enum("state.gear", int(Gear.PARK)),
                     mode=self._mode(),
-                    hand_brake=bool(round(f.get("state.hand_brake", 0.0))),
-                    horn=bool(round(f.get("state.horn", 0.0))),
+                    hand_brake=self._flag("state.hand_brake"),
+                    horn=self._flag("state.horn"),
                 ),
                 now_ns,
             )
@@ -461,6 +462,15 @@ class DbcPlatform(PlatformInterface):
             return self._enum("state.mode", ReportedMode.NOT_READY)
         engaged = round(self._fields["dbw.engaged"])
         return ReportedMode.AUTONOMOUS if engaged else ReportedMode.MANUAL
+
+    def _flag(self, target: str) -> bool:
+        """An on/off state; an unknown code keeps the last reported state (counted)."""
+        value = self._fields.get(target, 0.0)
+        if math.isnan(value):
+            self._counts[f"unknown_{target}"] += 1
+            last = self._state.value if self._state is not None else None
+            return bool(getattr(last, target.split(".")[1], False))
+        return bool(round(value))
 
     def _enum(self, target: str, default: int) -> int:
         value = self._fields.get(target)

@@ -125,6 +125,14 @@ RX_TARGETS = frozenset(
 )
 _RX_OPEN = re.compile(r"^(fault|extra)\.[A-Za-z_][A-Za-z0-9_]*$")
 
+
+class Flag(IntEnum):
+    """A reported on/off state, for vehicles that code it (Raptor's parking brake: 1 off, 2 on)."""
+
+    OFF = 0
+    ON = 1
+
+
 ENUMS: dict[str, type[IntEnum]] = {
     "gear": Gear,
     "blinker": Blinker,
@@ -136,6 +144,8 @@ ENUMS: dict[str, type[IntEnum]] = {
     "state.headlight": Headlight,
     "state.wiper": Wiper,
     "state.mode": ReportedMode,
+    "state.horn": Flag,
+    "state.hand_brake": Flag,
 }
 # Sent enum values a map must cover (NO_COMMAND never: it means "leave as it is").
 _REQUIRED: dict[str, frozenset[int]] = {
@@ -241,6 +251,10 @@ class Conversion:
     """Enum value -> vehicle code."""
     names: Mapping[int, int] | None = None
     """Vehicle code -> enum value (the first enum value of each code)."""
+    values: frozenset[int] = frozenset()
+    """The enum's values: a code the map does not name must not read as one of them."""
+    flag: bool = False
+    """An on/off state: a code the map does not name is unknown (NaN)."""
 
     def to_physical(self, value: float) -> float | None:
         """The physical value for a field value; None for an enum value with no code."""
@@ -250,9 +264,20 @@ class Conversion:
         return value * self.factor + self.offset
 
     def from_physical(self, physical: float) -> float:
-        """The field value of a physical value (a code with no enum value passes as it is)."""
+        """The field value of a physical value.
+
+        A code the map does not name passes as it is (the safety core reports an unknown value
+        as BAD_STATE and keeps the last), unless it would read as another enum value (Raptor's
+        "fault" 3 as Headlight.HIGH): then it is made unknown, ``-1 - code``; an on/off state's
+        unnamed code (Raptor's horn "SNA") is NaN.
+        """
         if self.names is not None:
-            return float(self.names.get(round(physical), round(physical)))
+            code = round(physical)
+            if code in self.names:
+                return float(self.names[code])
+            if self.flag:
+                return math.nan
+            return float(-1 - code if code in self.values else code)
         return (physical - self.offset) / self.factor
 
 
@@ -732,7 +757,12 @@ class _Loader:
             names_of: dict[int, int] = {}
             for value, code in codes.items():
                 names_of.setdefault(code, value)
-            return Conversion(codes=codes, names=names_of)
+            return Conversion(
+                codes=codes,
+                names=names_of,
+                values=frozenset(int(m) for m in enum),
+                flag=enum is Flag,
+            )
         factor = spec.scale * (-1.0 if spec.invert else 1.0)
         if spec.steering_ratio:
             factor *= platform.steering_ratio
