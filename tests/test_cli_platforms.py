@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import uuid
 from pathlib import Path
 
@@ -9,6 +10,9 @@ import can
 import pytest
 
 from vigateway.cli import main
+from vigateway.config import load_config
+from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.factory import build_platform, no_bus
 
 ROOT = Path(__file__).resolve().parents[1]
 RAPTOR_DBC = ROOT.parent / "shared" / "realdata" / "raptor" / "New_Eagle_DBW_3.4.3.dbc"
@@ -96,3 +100,34 @@ def test_sim_on_missing_vcan_is_one_line(capsys: pytest.CaptureFixture[str]) -> 
     args = ["sim", "--config", str(ROOT / "configs" / "vcan0.toml"), "--duration", "0.1"]
     assert main(args) == 2
     assert capsys.readouterr().err.startswith("error: cannot open socketcan bus 'vcan0'")
+
+
+def test_a_vehicles_geometry_is_its_configs_and_check_says_which(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = tmp_path / "car.toml"
+    config.write_text('[platform]\nname = "reference"\nwheelbase_m = 2.79\n')
+    assert main(["check", "--config", str(config)]) == 0
+    out = capsys.readouterr().out
+    assert "wheelbase_m: 2.79 (config)" in out
+    assert "steering_ratio: 1 (the mapping's default: set platform.steering_ratio)" in out
+    platform = build_platform(load_config(config), no_bus)
+    assert platform.wheelbase_m == 2.79
+
+
+@needs_raptor_dbc
+def test_the_steering_ratio_of_the_config_scales_the_wheel(tmp_path: Path) -> None:
+    config = tmp_path / "kit.toml"
+    config.write_text(
+        f'[platform]\nname = "raptor"\ndbc = "{RAPTOR_DBC}"\nsteering_ratio = 15.667\n'
+    )
+    platform = build_platform(load_config(config), no_bus)
+    assert isinstance(platform, DbcPlatform)
+    assert platform.mapping.platform.steering_ratio == 15.667
+    binding = next(
+        b
+        for c in platform.mapping.tx
+        for b in c.bindings
+        if b.signal.name == "AKit_SteeringWhlAngleReq"
+    )
+    assert binding.conversion.factor == pytest.approx(15.667 * 180 / math.pi)

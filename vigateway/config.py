@@ -69,6 +69,10 @@ class PlatformSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, k
     """Mapping file, relative to this file (default: the platform's own)."""
     dbc: str | None = None
     """DBC file, relative to this file (default: the one the mapping names)."""
+    wheelbase_m: Annotated[float, msgspec.Meta(gt=0, le=20)] | None = None
+    """This vehicle's wheelbase (default: the mapping's; ``vigateway check`` says which)."""
+    steering_ratio: Annotated[float, msgspec.Meta(gt=0, le=100)] | None = None
+    """Steering-wheel angle per tire angle (default: the mapping's)."""
 
 
 class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -214,6 +218,8 @@ class PlatformSettings:
     name: str = "reference"
     mapping: Path | None = None
     dbc: Path | None = None
+    wheelbase_m: float | None = None
+    steering_ratio: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -279,7 +285,11 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
     """
     raw = _toml.decode(text, _File, path)
     platform = PlatformSettings(
-        raw.platform.name, _resolve(base, raw.platform.mapping), _resolve(base, raw.platform.dbc)
+        raw.platform.name,
+        _resolve(base, raw.platform.mapping),
+        _resolve(base, raw.platform.dbc),
+        raw.platform.wheelbase_m,
+        raw.platform.steering_ratio,
     )
     safety = _safety(raw.safety, path)
     _check_watchdog(raw, safety.state_machine, path)

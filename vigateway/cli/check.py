@@ -52,6 +52,11 @@ def _run(args: argparse.Namespace) -> int:
     if isinstance(platform, DbcPlatform):
         out.write(f"mapping: {platform.mapping.path}\n")
         out.write(f"dbc: {platform.mapping.dbc_path}\n")
+        geometry = platform.mapping.platform
+        for key in ("wheelbase_m", "steering_ratio"):
+            mine = getattr(config.platform, key) is not None
+            where = "config" if mine else "the mapping's default: set platform." + key
+            out.write(f"{key}: {getattr(geometry, key):g} ({where})\n")
         for codec in platform.mapping.tx:
             out.write(f"  sends    {_describe(codec)}\n")
         for codec in platform.mapping.rx:

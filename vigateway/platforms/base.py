@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import ClassVar, Generic, TypeVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 import can
 
@@ -107,14 +107,19 @@ class PlatformInterface(ABC):
 
     @classmethod
     def create(
-        cls, send: FrameSender, *, mapping: Path | None = None, dbc: Path | None = None
+        cls,
+        send: FrameSender,
+        *,
+        mapping: Path | None = None,
+        dbc: Path | None = None,
+        geometry: Any = None,  # noqa: ANN401 (a mapping's Geometry, for platforms with files)
     ) -> PlatformInterface:
         """Build the platform around ``send``.
 
-        ``mapping`` and ``dbc`` are for platforms described by files; the default ignores them
-        and calls ``cls(send)``.
+        ``mapping``, ``dbc`` and ``geometry`` (the config's wheelbase and steering ratio) are for
+        platforms described by files; the default ignores them and calls ``cls(send)``.
         """
-        del mapping, dbc
+        del mapping, dbc, geometry
         return cls(send)  # type: ignore[call-arg]
 
     def features(self) -> frozenset[ViFeature]:

@@ -52,6 +52,7 @@ from vigateway.platforms.mapping import (
     ENUMS,
     DecodedFrame,
     EncodeMismatchError,
+    Geometry,
     MessageCodec,
     VehicleMapping,
     load_mapping,
@@ -176,14 +177,24 @@ class DbcPlatform(PlatformInterface):
 
     @classmethod
     def create(
-        cls, send: FrameSender, *, mapping: Path | None = None, dbc: Path | None = None
+        cls,
+        send: FrameSender,
+        *,
+        mapping: Path | None = None,
+        dbc: Path | None = None,
+        geometry: Geometry | None = None,
     ) -> DbcPlatform:
         """Build from a mapping file (default: the platform's own) and an optional DBC path."""
-        return cls.from_files(send, mapping, dbc)
+        return cls.from_files(send, mapping, dbc, geometry=geometry)
 
     @classmethod
     def from_files(
-        cls, send: FrameSender, mapping: str | Path | None = None, dbc: str | Path | None = None
+        cls,
+        send: FrameSender,
+        mapping: str | Path | None = None,
+        dbc: str | Path | None = None,
+        *,
+        geometry: Geometry | None = None,
     ) -> Self:
         """Build from a mapping file (default: the platform's own) and an optional DBC path."""
         path = mapping if mapping is not None else cls.default_mapping
@@ -192,7 +203,7 @@ class DbcPlatform(PlatformInterface):
             raise ConfigError(msg)
         if mapping is None:
             path = package_file(str(path))
-        return cls(load_mapping(path, dbc), send)
+        return cls(load_mapping(path, dbc, geometry=geometry), send)
 
     # --- features and state ------------------------------------------------------------------
 

@@ -9,6 +9,7 @@ import can
 from vigateway.config import Config
 from vigateway.errors import BusError, ConfigError
 from vigateway.platforms.base import FrameSender, PlatformInterface, get_platform
+from vigateway.platforms.mapping import Geometry
 
 
 def no_bus(frame: can.Message) -> None:
@@ -21,8 +22,17 @@ def build_platform(config: Config, send: FrameSender, dbc: str | None = None) ->
     """The platform a config names, with its files; check its configured features."""
     settings = config.platform
     cls = get_platform(settings.name)
+    extra: dict[str, object] = {}
+    if settings.wheelbase_m is not None or settings.steering_ratio is not None:
+        # Only then: a third-party platform's create() need not know the keyword otherwise.
+        extra["geometry"] = Geometry(
+            wheelbase_m=settings.wheelbase_m, steering_ratio=settings.steering_ratio
+        )
     platform = cls.create(
-        send, mapping=settings.mapping, dbc=Path(dbc) if dbc is not None else settings.dbc
+        send,
+        mapping=settings.mapping,
+        dbc=Path(dbc) if dbc is not None else settings.dbc,
+        **extra,
     )
     unsupported = sorted(config.features - platform.features())
     if unsupported:

@@ -230,6 +230,13 @@ class PlatformSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_o
     """Consecutive rejected frames of one message that make its report stale."""
 
 
+class Geometry(msgspec.Struct, frozen=True, kw_only=True):
+    """A vehicle's own geometry, over its mapping's (None: the mapping's)."""
+
+    wheelbase_m: float | None = None
+    steering_ratio: float | None = None
+
+
 class MappingSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """A mapping file."""
 
@@ -790,10 +797,21 @@ def load_dbc(path: Path) -> cantools.database.can.Database:
     return db
 
 
-def load_mapping(path: str | Path, dbc: str | Path | None = None) -> VehicleMapping:
-    """Load and validate a mapping file; ``dbc`` overrides the DBC path it names."""
+def load_mapping(
+    path: str | Path, dbc: str | Path | None = None, *, geometry: Geometry | None = None
+) -> VehicleMapping:
+    """Load and validate a mapping file.
+
+    ``dbc`` overrides the DBC path it names, ``geometry`` the wheelbase and steering ratio of
+    its ``[platform]`` table (a vehicle's own, from its config).
+    """
     path = Path(path)
     spec = _toml.read(path, MappingSpec)
+    if geometry is not None:
+        changes = {k: v for k, v in msgspec.structs.asdict(geometry).items() if v is not None}
+        spec = msgspec.structs.replace(
+            spec, platform=msgspec.structs.replace(spec.platform, **changes)
+        )
     dbc_path = (
         Path(dbc) if dbc is not None else Path(os.path.normpath(path.parent / spec.platform.dbc))
     )
