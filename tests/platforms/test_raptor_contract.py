@@ -20,10 +20,12 @@ from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
     Gear,
+    Headlight,
     LongitudinalCommand,
     Mode,
     VehicleControlCommand,
     VehicleStateCommand,
+    Wiper,
 )
 from vigateway.safety import SafetyStateMachine
 
@@ -293,3 +295,24 @@ def test_reports_read_as_the_kit_means_them() -> None:
 def test_the_build_number_is_sent_as_the_cpp_does(kit: Kit) -> None:
     kit.step(ack(0.0, 0.0))
     assert kit.last("AKit_GlobalEnbl")["AKit_SoftwareBuildNumber"] == 0xFFFF
+
+
+@pytest.mark.parametrize(
+    ("headlight", "low", "high"),
+    [(Headlight.ON, 2, 0), (Headlight.HIGH, 0, 1), (Headlight.OFF, 0, 0)],
+)
+def test_beams_as_the_cpp_asks_for_them(
+    kit: Kit, headlight: Headlight, low: int, high: int
+) -> None:
+    kit.engage(Gear.DRIVE)
+    kit.step(ack(0.0, 0.0), VehicleStateCommand(headlight=headlight))
+    sent = kit.last("AKit_OtherActuators")
+    assert (sent["AKit_LowBeamReq"], sent["AKit_HighBeamReq"]) == (low, high)
+
+
+@pytest.mark.parametrize(("wiper", "code"), [(Wiper.LOW, 11), (Wiper.HIGH, 12), (Wiper.OFF, 0)])
+def test_the_rear_wiper_follows_the_front(kit: Kit, wiper: Wiper, code: int) -> None:
+    kit.engage(Gear.DRIVE)
+    kit.step(ack(0.0, 0.0), VehicleStateCommand(wiper=wiper, headlight=Headlight.ON))
+    sent = kit.last("AKit_OtherActuators")
+    assert sent["AKit_FrontWiperReq"] == sent["AKit_RearWiperReq"] == code
