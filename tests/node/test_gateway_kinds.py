@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 import time
 
@@ -10,6 +11,7 @@ import can
 import pytest
 
 from vigateway.messages import (
+    AckermannControlCommand,
     Blinker,
     HighLevelControlCommand,
     RawControlCommand,
@@ -21,6 +23,10 @@ from vigateway.safety.supervisor import Phase
 from .harness import drive, running
 
 pytestmark = pytest.mark.asyncio
+
+
+def _stamped(command: AckermannControlCommand, stamp_ns: int) -> AckermannControlCommand:
+    return dataclasses.replace(command, stamp_ns=stamp_ns)
 
 
 def high_level(speed: float, curvature: float) -> HighLevelControlCommand:
@@ -50,13 +56,21 @@ async def test_the_accel_filter_smooths_a_step() -> None:
     async with running(node={"accel_filter_hz": 1.0}) as rig:
         rig.engage()
         await rig.stream(0.5, lambda: drive(speed=5.0, accel=0.0))
-        await rig.stream(0.1, lambda: drive(speed=5.0, accel=2.0))
-        first = rig.ecu.last_decoded["VGW_ControlCmd"].values["accel_mps2"]
-        assert 0.0 < first < 1.5  # alpha = 1 - exp(-dt 2 pi 1 Hz): a step comes in slowly
-        await rig.stream(2.0, lambda: drive(speed=5.0, accel=2.0))
-        assert rig.ecu.last_decoded["VGW_ControlCmd"].values["accel_mps2"] == pytest.approx(
-            2.0, abs=0.05
+        # Two commands 20 ms apart by their stamps (the filter's time, whatever the load).
+        t = time.monotonic_ns()
+        rig.client.send(_stamped(drive(speed=5.0, accel=0.0), t))
+        rig.client.send(_stamped(drive(speed=5.0, accel=2.0), t + 20_000_000))
+        await rig.until(
+            lambda: rig.ecu.last_decoded["VGW_ControlCmd"].values["accel_mps2"] > 0, timeout=5
         )
+        first = rig.ecu.last_decoded["VGW_ControlCmd"].values["accel_mps2"]
+        alpha = 1 - math.exp(-0.02 * 2 * math.pi * 1.0)  # a step comes in slowly
+        assert first == pytest.approx(2.0 * alpha, abs=0.002)
+        # ... and arrives: however slowly the machine runs, the filtered value converges.
+        async with rig.streaming(lambda: drive(speed=5.0, accel=2.0)):
+            await rig.until(
+                lambda: rig.ecu.last_decoded["VGW_ControlCmd"].values["accel_mps2"] > 1.95, 20
+            )
 
 
 async def test_a_basic_gateway_stops_with_basic_commands() -> None:
