@@ -316,3 +316,12 @@ def test_the_rear_wiper_follows_the_front(kit: Kit, wiper: Wiper, code: int) -> 
     kit.step(ack(0.0, 0.0), VehicleStateCommand(wiper=wiper, headlight=Headlight.ON))
     sent = kit.last("AKit_OtherActuators")
     assert sent["AKit_FrontWiperReq"] == sent["AKit_RearWiperReq"] == code
+
+
+def test_no_command_keeps_the_lamps_as_they_are(kit: Kit) -> None:
+    kit.engage(Gear.DRIVE)
+    kit.step(ack(0.0, 0.0), VehicleStateCommand(headlight=Headlight.ON), n=20)
+    assert kit.rig.ecu.model.headlight == Headlight.ON
+    kit.step(ack(0.0, 0.0), VehicleStateCommand(), n=5)  # NO_COMMAND
+    sent = kit.last("AKit_OtherActuators")
+    assert (sent["AKit_LowBeamReq"], sent["AKit_HighBeamReq"]) == (2, 0)  # not handed back
