@@ -135,6 +135,9 @@ async def test_what_the_kernel_dropped_is_counted() -> None:
     sent = 3_000
     try:
         assert server.udp_address is not None
+        # A small receive buffer, whatever the machine's default: it must overflow.
+        sock = server._transports[0]._sock  # type: ignore[attr-defined]
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
             for _ in range(sent):  # the loop does not run meanwhile: the buffer overflows
                 sender.sendto(b"{" + b" " * 1000 + b"}", server.udp_address)
