@@ -128,3 +128,20 @@ def test_a_taken_port_is_one_line_and_nothing_runs(tmp_path: Path) -> None:
     lines = proc.stderr.strip().splitlines()
     assert lines == [f"error: cannot listen on udp 127.0.0.1:{port}: Address already in use"]
     assert "Traceback" not in proc.stdout
+
+
+def test_run_checks_its_record_path_before_it_opens_a_bus(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "no" / "frames.log"
+    assert main(["run", "--config", "configs/sim.toml", "--record", str(missing)]) == 2
+    assert "--record: no such directory" in capsys.readouterr().err
+
+
+def test_a_replay_dbc_that_is_a_fifo(
+    tmp_path: Path, fifo: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "drive.log"
+    log.write_text("(1.0) vcan0 200#0000000000000000\n")
+    assert main(["replay", "decode", str(log), "--dbc", str(fifo)]) == 2
+    assert "not a regular file" in capsys.readouterr().err

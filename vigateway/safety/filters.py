@@ -17,7 +17,7 @@ _MAX_HIGH = 1e100  # the high-pass part is capped before squaring: the energy st
 _BUCKETS = 256  # samples closer than window / _BUCKETS share one energy entry
 
 
-def _finite_float(value: object) -> float | None:
+def finite_float(value: object) -> float | None:
     """Return ``value`` as a finite float, or None when it is not a finite number."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         return None
@@ -66,7 +66,7 @@ class LowPassFilter:
 
     def update(self, value: float, stamp_ns: int) -> float:
         """Feed one sample and return the filtered value."""
-        x = _finite_float(value)
+        x = finite_float(value)
         if x is None:
             return self._output
         if self._stamp_ns is None:
@@ -132,7 +132,7 @@ class HighFrequencyDetector:
 
     def update(self, value: float, stamp_ns: int) -> bool:
         """Feed one sample; return whether the signal is flagged."""
-        x = _finite_float(value)
+        x = finite_float(value)
         if x is None:
             return self._flagged
         if self._stamp_ns is None:

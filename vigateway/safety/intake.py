@@ -49,7 +49,7 @@ from vigateway.messages import (
     VehicleStateCommand,
     ViFeature,
 )
-from vigateway.safety.filters import LowPassFilter, _finite_float
+from vigateway.safety.filters import LowPassFilter, finite_float
 from vigateway.safety.limits import Limits
 from vigateway.safety.state_machine import (
     Finding,
@@ -383,7 +383,7 @@ class Intake:
 
 def _clamped(limits: Limits, value: float) -> float:
     """``value`` within ``limits``; the neutral value when it is not a finite number."""
-    x = _finite_float(value)
+    x = finite_float(value)
     return limits.neutral() if x is None else limits.clamp(x)[0]
 
 

@@ -56,7 +56,7 @@ from vigateway.messages import (
     VehicleStateReport,
     Wiper,
 )
-from vigateway.safety.filters import HighFrequencyDetector, _finite_float
+from vigateway.safety.filters import HighFrequencyDetector, finite_float
 from vigateway.safety.limits import Limits, StateMachineConfig
 
 C = TypeVar(
@@ -331,7 +331,7 @@ class SafetyStateMachine:
         attr, fallback = _FIELDS[name]
         limits: Limits = getattr(self._config, attr)
         hold_key = _HOLD_KEY.get(name, name)
-        x = _finite_float(value)
+        x = finite_float(value)
         if x is None:
             if fallback is _Fallback.HOLD:
                 safe = self._held.get(hold_key, limits.neutral())
@@ -568,12 +568,12 @@ class SafetyStateMachine:
         values: dict[str, float] = {}
         for name in ("velocity_mps", "front_wheel_angle_rad", "rear_wheel_angle_rad"):
             raw = getattr(odometry, name)
-            x = _finite_float(raw)
+            x = finite_float(raw)
             if x is None:
                 x = getattr(known, name)
                 self._add(StateMachineReport.BAD_STATE, name, raw, x)
             values[name] = x
-        self._velocity_known = _finite_float(odometry.velocity_mps) is not None
+        self._velocity_known = finite_float(odometry.velocity_mps) is not None
         self._odometry = VehicleOdometry(stamp_ns=stamp, **values)
         if self._velocity_known and self._hf_velocity_report.update(values["velocity_mps"], stamp):
             self._add(

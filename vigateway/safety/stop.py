@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from vigateway.messages import Blinker
-from vigateway.safety.filters import _finite_float
+from vigateway.safety.filters import finite_float
 
 _NS_PER_S = 1_000_000_000
 _MAX_T_NS = 10**18  # about 32 years: any later time is long after standstill
@@ -134,9 +134,9 @@ def plan_smooth_stop(
     brakes a moving car at ``hold_accel_mps2`` until it stops); an unknown acceleration counts as
     zero; an unknown steering angle is held at zero.
     """
-    v = _finite_float(velocity_mps)
-    a = _finite_float(accel_mps2) or 0.0
-    steer = _finite_float(front_wheel_angle_rad) or 0.0
+    v = finite_float(velocity_mps)
+    a = finite_float(accel_mps2) or 0.0
+    steer = finite_float(front_wheel_angle_rad) or 0.0
     if v is None or v == 0:
         direction = -1.0 if a < 0 else 1.0  # the way it was about to move
         return SmoothStop(start_ns, direction, 0.0, 0.0, steer, config.hold_accel_mps2, ())

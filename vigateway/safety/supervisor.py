@@ -33,7 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-from vigateway.safety.filters import _finite_float
+from vigateway.safety.filters import finite_float
 from vigateway.safety.stop import SmoothStop, StopCommand, StopConfig, StopPhase, plan_smooth_stop
 
 _NS_PER_MS = 1_000_000
@@ -226,7 +226,7 @@ class Supervisor:
 
         An unknown (non-finite) speed is not standstill.
         """
-        v = _finite_float(velocity_mps)
+        v = finite_float(velocity_mps)
         if v is not None and abs(v) <= STANDSTILL_MPS:
             return True
         return self.stop_overdue(now_ns)
