@@ -24,7 +24,7 @@ import msgspec
 from vigateway import _toml
 from vigateway.errors import ConfigError
 from vigateway.files import read_small_file
-from vigateway.messages import ViFeature
+from vigateway.messages import ControlKind, ViFeature
 from vigateway.safety import (
     PROBLEMATIC_REPORTS,
     Limits,
@@ -95,9 +95,6 @@ class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     """Error-passive for longer than this: critical (bus-off is at once)."""
     error_frames_per_s: Annotated[int, _range(1, 100_000)] = 100
     """More error frames than this within a second: critical."""
-
-
-ControlKind = Literal["ackermann", "basic", "raw", "high_level"]
 
 
 def _range(lo: float, hi: float) -> msgspec.Meta:

@@ -14,6 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
+from typing import Literal
+
+ControlKind = Literal["ackermann", "basic", "raw", "high_level"]
+"""The control command kinds (basic = VehicleControlCommand); a gateway accepts one."""
 
 
 class ViFeature(StrEnum):

@@ -13,7 +13,7 @@ from pathlib import Path
 import can
 
 from vigateway.bus import ManagedBus
-from vigateway.messages import ControlCommand, VehicleStateCommand
+from vigateway.messages import ControlCommand, ControlKind, VehicleStateCommand
 from vigateway.platforms.base import get_platform
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.mapping import DecodedFrame
@@ -42,6 +42,7 @@ class Rig:
         *,
         interface: str = "virtual",
         channel: str | None = None,
+        control_kind: ControlKind = "ackermann",
     ) -> None:
         channel = channel or f"rig-{uuid.uuid4().hex}"
         self.gateway_bus = can.Bus(interface=interface, channel=channel)
@@ -51,7 +52,9 @@ class Rig:
         cls = get_platform(name)
         assert issubclass(cls, DbcPlatform)
         mapping, dbc = PLATFORM_FILES[name]
-        self.platform = cls.from_files(ManagedBus(lambda: self.gateway_bus), mapping, dbc)
+        self.platform = cls.from_files(
+            ManagedBus(lambda: self.gateway_bus), mapping, dbc, control_kind=control_kind
+        )
         self.ecu = SimEcu(self.platform.mapping, faults=faults)
         self.now_ns = 1_000 * MS
         self.ecu.step(self.now_ns)

@@ -302,6 +302,10 @@ def test_our_command_ids_from_another_node_and_reports_too_fast_are_counted(
         ),
         ('{ field = "accel_mps2", engaged_only = true }', "engaged_only", "needs a value"),
         ('{ field = "steer_rate_radps", absolute = true, floor = 99 }', "floor", "does not fit"),
+        ('{ field = "steer_rate_radps", absolute = true, floor = 0 }', "floor", "must be > 0"),
+        ('{ field = "steer_rate_radps", default = 1 }', "default", "needs a field and absolute"),
+        ('{ field = "steer_rate_radps", absolute = true, default = -1 }', "default", "must be > 0"),
+        ('{ field = "steer_rate_radps", absolute = true, default = 99 }', "default", "not fit"),
         ('{ field = "accel_mps2", floo = 1 }', "floo", "unknown key"),
     ],
 )
@@ -361,3 +365,66 @@ def test_sign_from_names_received_targets(tmp_path: Path) -> None:
     )
     with pytest.raises(ConfigError, match=r"AccelCmd.sign_from: only a received odometry"):
         load_mapping(write(tmp_path, tx))
+
+
+CONTROL_AGAIN = """
+[[tx]]
+message = "VGW_ControlCmd"
+command = "control"
+cycle_ms = 20
+enable = "EnableCmd"
+counter = "Counter"
+checksum = { signal = "Checksum", kind = "crc8_j1850" }
+signals.SteerAngleCmd = "steer_rad"
+"""
+
+
+def with_kinds(first: str | None, second: str | None) -> str:
+    head, tail = GOOD.split('command = "control"', 1)
+    again = CONTROL_AGAIN
+    if first is not None:
+        head += f"control_kinds = {first}\n"
+    if second is not None:
+        again = again.replace(
+            'command = "control"', f'command = "control"\ncontrol_kinds = {second}'
+        )
+    return head + 'command = "control"' + tail + again
+
+
+def test_a_control_message_mapped_per_control_kind_picks_its_layout(tmp_path: Path) -> None:
+    path = write(tmp_path, with_kinds('["ackermann", "basic"]', '["high_level"]'))
+    for kind, field in (
+        ("ackermann", "accel_mps2"),
+        ("basic", "accel_mps2"),
+        ("high_level", "steer_rad"),
+    ):
+        mapping = load_mapping(path, control_kind=kind)  # type: ignore[arg-type]
+        control = [c for c in mapping.tx if c.spec.command == "control"]
+        assert [b.target for c in control for b in c.bindings] == [field]
+    # A kind no layout names: the message is not sent (the platform says the kind is unsupported).
+    assert [c.name for c in load_mapping(path, control_kind="raw").tx] == ["VGW_StateCmd"]
+
+
+@pytest.mark.parametrize(
+    ("first", "second", "message"),
+    [
+        (None, None, "already mapped at tx[0]"),
+        (None, '["high_level"]', "already mapped at tx[0]"),
+        ('["ackermann"]', None, "already mapped at tx[0]"),
+        ('["ackermann", "basic"]', '["basic"]', "already mapped at tx[0] for basic"),
+        ("[]", '["basic"]', "name at least one control kind"),
+        ('["fast"]', '["basic"]', "Invalid enum value 'fast'"),
+    ],
+)
+def test_control_kinds_must_not_overlap(
+    tmp_path: Path, first: str | None, second: str | None, message: str
+) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_mapping(write(tmp_path, with_kinds(first, second)))
+    assert message in str(info.value)
+
+
+def test_control_kinds_only_on_control_messages(tmp_path: Path) -> None:
+    text = GOOD.replace('command = "state"', 'command = "state"\ncontrol_kinds = ["basic"]')
+    with pytest.raises(ConfigError, match=r"tx\[1\].control_kinds: only control messages"):
+        load_mapping(write(tmp_path, text))

@@ -19,8 +19,10 @@ import pytest
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
+    ControlKind,
     Gear,
     Headlight,
+    HighLevelControlCommand,
     LongitudinalCommand,
     Mode,
     VehicleControlCommand,
@@ -28,6 +30,7 @@ from vigateway.messages import (
     Wiper,
 )
 from vigateway.safety import SafetyStateMachine
+from vigateway.safety.intake import Accepted, Intake, IntakeConfig
 
 from .rig import RAPTOR_DBC, Rig
 
@@ -38,6 +41,16 @@ pytestmark = pytest.mark.skipif(
 ACCEL_LIMIT = 3.0  # the safety core's accel_limits, which the C++ takes as its own
 JERK_LIMIT = 1.0  # acceleration_positive_jerk_limit, deceleration_negative_jerk_limit
 MAX_STEER_ANGLE = 470.0  # deg; the C++ sends it as the steering-wheel rate limit too
+
+
+def new_eagle_rate(angle_velocity: float) -> float:
+    """AKit_SteeringWhlAngleVelocityLim as New Eagle's driver packs it, on the wire [deg/s].
+
+    raptor_dbw_can.cpp: max(1, min(254, round(|v| / 2))) as the physical value, then the DBC's
+    10 deg/s steps (truncated): 470 deg/s from ne_raptor_interface is 230 on the wire.
+    """
+    halved = max(1.0, min(254.0, round(abs(angle_velocity) / 2)))
+    return float(int(halved / 10) * 10)
 
 
 def cpp_speed(v: float, gear: int) -> float:
@@ -60,9 +73,9 @@ def cpp_decel_limit(a: float) -> float:
 class Kit:
     """The Raptor platform behind the safety state machine, a simulated kit, a bus listener."""
 
-    def __init__(self) -> None:
+    def __init__(self, control_kind: ControlKind = "ackermann") -> None:
         channel = f"raptor-{uuid.uuid4().hex}"
-        self.rig = Rig("raptor", channel=channel)
+        self.rig = Rig("raptor", channel=channel, control_kind=control_kind)
         self.listener = can.Bus(interface="virtual", channel=channel)
         self.db = cantools.database.load_file(str(RAPTOR_DBC), strict=False)
         self.sm = SafetyStateMachine()
@@ -141,21 +154,70 @@ def test_accel_and_decel_limits_follow_the_commanded_acceleration(kit: Kit, acce
     ids=["ackermann-rate-0", "basic-no-rate"],
 )
 def test_the_steering_rate_limit_is_never_zero(kit: Kit, command: object) -> None:
+    # An unset rate gets what the kits were driven with: 470 deg/s through New Eagle's driver.
     kit.engage(Gear.DRIVE)
     kit.step(command)
     sent = kit.last("AKit_SteeringRequest")
-    assert sent["AKit_SteeringWhlAngleVelocityLim"] == pytest.approx(MAX_STEER_ANGLE, abs=5)
+    assert sent["AKit_SteeringWhlAngleVelocityLim"] == new_eagle_rate(MAX_STEER_ANGLE) == 230
 
 
-def test_a_faster_requested_steering_rate_is_kept(kit: Kit) -> None:
-    # vigateway differs on purpose: the C++ always sends 470 deg/s; a stack that asks for a
-    # faster wheel (within the safety core's 0.6 rad/s of tire angle) gets it.
+@pytest.mark.parametrize("tire_rate", [0.6, 0.1, 0.001])
+def test_a_requested_steering_rate_is_kept(kit: Kit, tire_rate: float) -> None:
+    # vigateway differs on purpose: the C++ always sends its one rate; a stack that asks for a
+    # faster wheel (within the safety core's 0.6 rad/s of tire angle) or a slower one gets it,
+    # never under one 10 deg/s step (a 0 would be no limit at all).
     kit.engage(Gear.DRIVE)
-    kit.step(ack(2.0, 0.5, rate=0.6))
+    kit.step(ack(2.0, 0.5, rate=tire_rate))
     sent = kit.last("AKit_SteeringRequest")
     ratio = kit.rig.platform.mapping.platform.steering_ratio
-    expected = round(0.6 * ratio * 180 / math.pi / 10) * 10  # the signal's 10 deg/s steps
+    expected = max(10, round(tire_rate * ratio * 180 / math.pi / 10) * 10)
     assert sent["AKit_SteeringWhlAngleVelocityLim"] == pytest.approx(expected, abs=10)
+    assert sent["AKit_SteeringWhlAngleVelocityLim"] >= 10
+
+
+def test_high_level_commands_steer_by_curvature() -> None:
+    # ne_raptor_interface sends a HighLevelControlCommand's curvature as steering request type 2
+    # (the kit's vehicle-level closed loop), with the same rate limit.
+    kit = Kit(control_kind="high_level")
+    try:
+        p = kit.rig.platform
+        intake = Intake(IntakeConfig(control_kind="high_level", wheelbase_m=p.wheelbase_m), kit.sm)
+        kit.engage(Gear.DRIVE)
+        for _ in range(30):
+            assert p.odometry is not None
+            kit.sm.update(p.odometry.value, p.state_report.value if p.state_report else None)
+            verdict = intake.accept(HighLevelControlCommand(0, 2.0, 0.05), kit.rig.now_ns)
+            assert isinstance(verdict, Accepted)
+            assert verdict.control is not None
+            kit.rig.cycle(verdict.control)
+        sent = kit.last("AKit_SteeringRequest")
+        assert sent["AKit_SteeringReqType"] == 2
+        assert sent["AKit_SteeringVehCurvatureReq"] == pytest.approx(0.05, abs=0.0001)
+        assert "AKit_SteeringWhlAngleReq" not in sent  # the type-2 layout
+        assert sent["AKit_SteeringWhlAngleVelocityLim"] == 230
+        assert sent["AKit_SteerCtrlEnblReq"] == 1
+        # The simulated kit steers the tire angle of that curvature.
+        model = kit.rig.ecu.model
+        assert model.commands.steer_rad == pytest.approx(math.atan(p.wheelbase_m * 0.05), abs=1e-3)
+    finally:
+        kit.close()
+
+
+def test_a_high_level_curvature_past_the_safety_limit_is_clamped_on_the_wire() -> None:
+    kit = Kit(control_kind="high_level")
+    try:
+        p = kit.rig.platform
+        intake = Intake(IntakeConfig(control_kind="high_level", wheelbase_m=p.wheelbase_m), kit.sm)
+        kit.engage(Gear.DRIVE)
+        verdict = intake.accept(HighLevelControlCommand(0, 1.0, 5.0), kit.rig.now_ns)
+        assert isinstance(verdict, Accepted)
+        assert verdict.control is not None
+        kit.rig.cycle(verdict.control)
+        sent = kit.last("AKit_SteeringRequest")
+        limit = kit.sm.config.curvature_limits.max
+        assert sent["AKit_SteeringVehCurvatureReq"] <= limit + 0.0001
+    finally:
+        kit.close()
 
 
 def test_the_driver_stalk_and_cruise_buttons_are_blocked_only_while_engaged(kit: Kit) -> None:

@@ -37,6 +37,7 @@ from vigateway.safety.intake import (
     IntakeConfig,
     RejectCode,
     Rejected,
+    curvature_for_tire_angle,
     state_features,
     tire_angle_for_curvature,
 )
@@ -222,6 +223,17 @@ def test_the_high_level_law() -> None:
     assert out.longitudinal.acceleration == pytest.approx(1.0)  # 0.5/s * (6 - 4) m/s
     assert out.lateral.steering_tire_angle == pytest.approx(math.atan(0.2))
     assert tire_angle_for_curvature(0.1, 2.0) == pytest.approx(math.atan(0.2))
+
+
+@given(
+    curvature=st.floats(-1.0, 1.0, allow_nan=False),
+    wheelbase=st.floats(0.5, 20.0, allow_nan=False),
+)
+def test_curvature_and_tire_angle_are_inverse(curvature: float, wheelbase: float) -> None:
+    # A kit that steers by curvature gets back the curvature of a high-level command.
+    angle = tire_angle_for_curvature(curvature, wheelbase)
+    assert abs(angle) < math.pi / 2
+    assert curvature_for_tire_angle(angle, wheelbase) == pytest.approx(curvature, abs=1e-12)
 
 
 def test_the_high_level_law_with_values_out_of_range() -> None:

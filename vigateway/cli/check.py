@@ -26,7 +26,8 @@ def _describe(codec: MessageCodec) -> str:
     spec = codec.spec
     parts = [f"every {codec.cycle_ms:g} ms"]
     if spec.command:
-        parts.append(spec.command)
+        kinds = f" (for {'/'.join(spec.control_kinds)} commands)" if spec.control_kinds else ""
+        parts.append(spec.command + kinds)
     if spec.enable:
         parts.append(f"enable {spec.enable}")
     if spec.counter:
@@ -49,6 +50,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     out.write(f"config: {args.config}: ok\n")
     out.write(f"platform: {config.platform.name} ({type(platform).__name__})\n")
+    out.write(f"control commands: {config.node.control_command}\n")
     if isinstance(platform, DbcPlatform):
         out.write(f"mapping: {platform.mapping.path}\n")
         out.write(f"dbc: {platform.mapping.dbc_path}\n")

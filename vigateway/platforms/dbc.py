@@ -27,6 +27,7 @@ from vigateway.messages import (
     AckermannControlCommand,
     Blinker,
     ControlCommand,
+    ControlKind,
     Gear,
     HighLevelControlCommand,
     Mode,
@@ -58,7 +59,7 @@ from vigateway.platforms.mapping import (
     load_mapping,
 )
 from vigateway.safety import DbwState, DbwStateMachine
-from vigateway.safety.intake import tire_angle_for_curvature
+from vigateway.safety.intake import curvature_for_tire_angle, tire_angle_for_curvature
 
 _NS_PER_MS = 1_000_000
 _FEATURE_FIELDS = {
@@ -72,7 +73,12 @@ _FEATURE_FIELDS = {
 
 
 def control_fields(command: ControlCommand, wheelbase_m: float) -> tuple[str, dict[str, float]]:
-    """The command kind ("control" or "raw") and the mapping fields of a control command."""
+    """The command kind ("control" or "raw") and the mapping fields of a control command.
+
+    A tire angle also gives the path curvature it drives (kinematic bicycle: tan / wheelbase),
+    so that a kit that steers by curvature gets the safe command's: a high-level command
+    reaches the platform as the tire angle of its curvature, after the safety core's limits.
+    """
     match command:
         case VehicleControlCommand():
             return "control", {
@@ -80,6 +86,7 @@ def control_fields(command: ControlCommand, wheelbase_m: float) -> tuple[str, di
                 "speed_mps": command.velocity_mps,
                 "steer_rad": command.front_wheel_angle_rad,
                 "rear_steer_rad": command.rear_wheel_angle_rad,
+                "curvature": curvature_for_tire_angle(command.front_wheel_angle_rad, wheelbase_m),
             }
         case AckermannControlCommand():
             lat, lon = command.lateral, command.longitudinal
@@ -89,6 +96,7 @@ def control_fields(command: ControlCommand, wheelbase_m: float) -> tuple[str, di
                 "jerk_mps3": lon.jerk,
                 "steer_rad": lat.steering_tire_angle,
                 "steer_rate_radps": lat.steering_tire_rotation_rate,
+                "curvature": curvature_for_tire_angle(lat.steering_tire_angle, wheelbase_m),
             }
         case HighLevelControlCommand():
             return "control", {
@@ -183,9 +191,10 @@ class DbcPlatform(PlatformInterface):
         mapping: Path | None = None,
         dbc: Path | None = None,
         geometry: Geometry | None = None,
+        control_kind: ControlKind = "ackermann",
     ) -> DbcPlatform:
         """Build from a mapping file (default: the platform's own) and an optional DBC path."""
-        return cls.from_files(send, mapping, dbc, geometry=geometry)
+        return cls.from_files(send, mapping, dbc, geometry=geometry, control_kind=control_kind)
 
     @classmethod
     def from_files(
@@ -195,15 +204,20 @@ class DbcPlatform(PlatformInterface):
         dbc: str | Path | None = None,
         *,
         geometry: Geometry | None = None,
+        control_kind: ControlKind = "ackermann",
     ) -> Self:
-        """Build from a mapping file (default: the platform's own) and an optional DBC path."""
+        """Build from a mapping file (default: the platform's own) and an optional DBC path.
+
+        ``control_kind`` is the gateway's control command kind: it picks the control messages
+        the mapping has for it (a kit's steering request type for curvature, say).
+        """
         path = mapping if mapping is not None else cls.default_mapping
         if path is None:
             msg = f"the {cls.name or cls.__name__} platform needs a mapping file"
             raise ConfigError(msg)
         if mapping is None:
             path = package_file(str(path))
-        return cls(load_mapping(path, dbc, geometry=geometry), send)
+        return cls(load_mapping(path, dbc, geometry=geometry, control_kind=control_kind), send)
 
     # --- features and state ------------------------------------------------------------------
 

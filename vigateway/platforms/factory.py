@@ -28,6 +28,8 @@ def build_platform(config: Config, send: FrameSender, dbc: str | None = None) ->
         extra["geometry"] = Geometry(
             wheelbase_m=settings.wheelbase_m, steering_ratio=settings.steering_ratio
         )
+    if config.node.control_command != "ackermann":
+        extra["control_kind"] = config.node.control_command
     platform = cls.create(
         send,
         mapping=settings.mapping,

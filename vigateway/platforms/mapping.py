@@ -24,8 +24,11 @@ while the vehicle reports Reverse.
 
 Expressions real kits need, on sent signals (each checked at load):
 
+- ``default = X`` (with ``absolute``): the physical value ``X`` when the field is 0 or the
+  command carries none: a limit the stack left unset, where 0 would mean "no limit" (Raptor's
+  steering rate);
 - ``floor = X`` (with ``absolute``): the physical value is at least ``X``, also when the command
-  carries no such field: a rate limit where 0 would mean "no limit" (Raptor's steering rate);
+  carries no such field (the smallest limit the signal can tell from 0);
 - ``sign = "positive" | "negative"`` with ``limit = L``: a limit chosen by the sign of the
   field (an acceleration): its magnitude when it has that sign and is below ``L``, else ``L``
   (Raptor's speed-mode acceleration and deceleration limits); the vehicle side reads it as a
@@ -80,7 +83,7 @@ from cantools.database.can import Message, Signal
 from vigateway import _toml
 from vigateway.errors import ConfigError, DbcError
 from vigateway.files import check_regular
-from vigateway.messages import Blinker, Gear, Headlight, Mode, ReportedMode, Wiper
+from vigateway.messages import Blinker, ControlKind, Gear, Headlight, Mode, ReportedMode, Wiper
 from vigateway.platforms.integrity import CHECKSUMS, ChecksumKind
 
 _Positive = Annotated[float, msgspec.Meta(gt=0)]
@@ -179,6 +182,9 @@ class SignalSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     its magnitude, by the simulated vehicle)."""
     floor: float | None = None
     """Sent, with ``absolute``: the physical value is at least this (0 would mean no limit)."""
+    default: float | None = None
+    """Sent, with ``absolute``: the physical value when the field is 0 or the command has none
+    (a limit the stack left unset)."""
     sign: Literal["positive", "negative"] | None = None
     """Sent, with ``limit``: the field's magnitude when it has this sign and is under the limit,
     else the limit."""
@@ -212,6 +218,9 @@ class MessageSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     signals: dict[str, str | SignalSpec] = msgspec.field(default_factory=dict)
     stale_after_ms: _Positive | None = None
     """Received: overdue after this long without a good frame (default: 3 cycles)."""
+    control_kinds: list[ControlKind] | None = None
+    """Sent control messages: only for a gateway taking one of these control command kinds
+    (default: any). One message may be mapped once per kind, with a layout for each."""
     when_disengaged: Literal["neutral", "zero", "silent"] = "neutral"
     """Sent: while not engaged send the frame with enable 0 and neutral values (constants
     kept), every signal neutral but the multiplexers (zero), or nothing (silent)."""
@@ -299,6 +308,8 @@ class Binding:
     absolute: bool = False
     floor: float | None = None
     """Physical floor of the sent value (``SignalSpec.floor``)."""
+    default: float | None = None
+    """Physical value sent for a field of 0 or none (``SignalSpec.default``)."""
     sign: Literal["positive", "negative"] | None = None
     limit: float = 0.0
     """With ``sign``: the field's side and limit (``SignalSpec.sign``)."""
@@ -434,8 +445,9 @@ class MessageCodec:
         self._base = neutral | constants
         self._ranges = {b.signal.name: physical_range(b.signal) for b in bindings}
         for b in bindings:
-            if b.sign is not None or b.floor is not None:
-                start = self._physical(b, None if b.floor is None else 0.0)
+            if b.sign is not None or b.floor is not None or b.default is not None:
+                unset = b.floor is None and b.default is None
+                start = self._physical(b, None if unset else 0.0)
                 if start is not None:
                     self._base[b.signal.name] = start
         self._base_disengaged = dict(self._base)
@@ -508,7 +520,10 @@ class MessageCodec:
     def _physical(self, b: Binding, value: float | None) -> float | None:
         """The physical value a binding sends for a field value (None: nothing to send)."""
         field = b.field_value(value)
-        p = None if field is None else b.conversion.to_physical(field)
+        if b.default is not None and not field:
+            p: float | None = b.default
+        else:
+            p = None if field is None else b.conversion.to_physical(field)
         if p is None or not math.isfinite(p):
             return None
         if b.floor is not None:
@@ -596,6 +611,32 @@ class _Loader:
     def close(self, name: str, known: list[str]) -> str:
         hint = difflib.get_close_matches(name, known, n=1)
         return f" (did you mean {hint[0]!r}?)" if hint else ""
+
+    def unique(self, spec: MappingSpec) -> None:
+        """Each message is mapped once; a control message once per control command kind."""
+        seen: dict[str, tuple[str, frozenset[str] | None]] = {}  # first key, kinds (None: all)
+        keyed = [(f"tx[{i}]", m) for i, m in enumerate(spec.tx)]
+        keyed += [(f"rx[{i}]", m) for i, m in enumerate(spec.rx)]
+        for key, message in keyed:
+            if message.control_kinds is not None:
+                if message.command != "control":
+                    raise self.error(f"{key}.control_kinds", "only control messages have this key")
+                if not message.control_kinds:
+                    raise self.error(f"{key}.control_kinds", "name at least one control kind")
+            kinds = None if message.control_kinds is None else frozenset(message.control_kinds)
+            earlier = seen.get(message.message)
+            if earlier is None:
+                seen[message.message] = (key, kinds)
+                continue
+            where, taken = earlier
+            if kinds is None or taken is None or kinds & taken:
+                both = "" if kinds is None or taken is None else ", ".join(sorted(kinds & taken))
+                raise self.error(
+                    f"{key}.message",
+                    f"message {message.message!r} is already mapped at {where}"
+                    + (f" for {both}" if both else ""),
+                )
+            seen[message.message] = (where, taken | kinds)
 
     def message(self, db: cantools.database.can.Database, key: str, name: str) -> Message:
         try:
@@ -685,6 +726,7 @@ class _Loader:
                     sign_from_gear=sspec.sign_from_gear,
                     absolute=sspec.absolute,
                     floor=sspec.floor,
+                    default=sspec.default,
                     sign=sspec.sign,
                     limit=sspec.limit or 0.0,
                     disengage=sspec.disengage,
@@ -699,6 +741,7 @@ class _Loader:
             name
             for name, on in (
                 ("floor", spec.floor is not None),
+                ("default", spec.default is not None),
                 ("sign", spec.sign is not None),
                 ("limit", spec.limit is not None),
                 ("engaged_only", spec.engaged_only),
@@ -711,10 +754,14 @@ class _Loader:
             raise self.error(f"{key}.disengage", "only received fault.<name> signals disengage")
         if spec.sign_from is not None and (tx or spec.field != "odometry.velocity_mps"):
             raise self.error(f"{key}.sign_from", "only a received odometry.velocity_mps takes it")
-        if spec.floor is not None:
+        for name, bound in (("floor", spec.floor), ("default", spec.default)):
+            if bound is None:
+                continue
             if not spec.absolute or spec.field is None:
-                raise self.error(f"{key}.floor", "a floor needs a field and absolute = true")
-            self.fits(signal, f"{key}.floor", spec.floor, "floor", dbc_range=True)
+                raise self.error(f"{key}.{name}", f"a {name} needs a field and absolute = true")
+            if not bound > 0:
+                raise self.error(f"{key}.{name}", f"must be > 0, got {bound:g}")
+            self.fits(signal, f"{key}.{name}", bound, name, dbc_range=True)
         if (spec.sign is None) != (spec.limit is None):
             missing = "limit" if spec.limit is None else "sign"
             raise self.error(f"{key}.{used[0]}", f"sign and limit go together: give {missing}")
@@ -798,12 +845,17 @@ def load_dbc(path: Path) -> cantools.database.can.Database:
 
 
 def load_mapping(
-    path: str | Path, dbc: str | Path | None = None, *, geometry: Geometry | None = None
+    path: str | Path,
+    dbc: str | Path | None = None,
+    *,
+    geometry: Geometry | None = None,
+    control_kind: ControlKind = "ackermann",
 ) -> VehicleMapping:
     """Load and validate a mapping file.
 
     ``dbc`` overrides the DBC path it names, ``geometry`` the wheelbase and steering ratio of
-    its ``[platform]`` table (a vehicle's own, from its config).
+    its ``[platform]`` table (a vehicle's own, from its config); ``control_kind`` is the
+    gateway's control command kind, which picks the sent messages mapped for it.
     """
     path = Path(path)
     spec = _toml.read(path, MappingSpec)
@@ -820,19 +872,11 @@ def load_mapping(
     except DbcError as err:
         raise ConfigError(str(err), path=str(path), key="platform.dbc") from err
     loader = _Loader(path, dbc_path.name)
-    seen: dict[str, str] = {}
-    keyed = [(f"tx[{i}]", m) for i, m in enumerate(spec.tx)]
-    keyed += [(f"rx[{i}]", m) for i, m in enumerate(spec.rx)]
-    for key, message in keyed:
-        if message.message in seen:
-            raise loader.error(
-                f"{key}.message",
-                f"message {message.message!r} is already mapped at {seen[message.message]}",
-            )
-        seen[message.message] = key
+    loader.unique(spec)
     tx = tuple(
         loader.codec(db, m, f"tx[{i}]", tx=True, platform=spec.platform)
         for i, m in enumerate(spec.tx)
+        if m.control_kinds is None or control_kind in m.control_kinds
     )
     rx = tuple(
         loader.codec(db, m, f"rx[{i}]", tx=False, platform=spec.platform)

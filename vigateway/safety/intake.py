@@ -32,13 +32,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import StrEnum
-from typing import Any, Literal
+from typing import Any
 
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
     Blinker,
     ControlCommand,
+    ControlKind,
     Gear,
     HighLevelControlCommand,
     LongitudinalCommand,
@@ -61,7 +62,6 @@ from vigateway.safety.stop import StopCommand
 
 _NS_PER_MS = 1_000_000
 
-ControlKind = Literal["ackermann", "basic", "raw", "high_level"]
 KINDS: dict[str, type[ControlCommand]] = {
     "ackermann": AckermannControlCommand,
     "basic": VehicleControlCommand,
@@ -141,6 +141,11 @@ Message = ControlCommand | VehicleStateCommand | ModeChangeRequest
 def tire_angle_for_curvature(curvature: float, wheelbase_m: float) -> float:
     """The front tire angle of a path curvature [1/m] (kinematic bicycle: tan = L * k)."""
     return math.atan(wheelbase_m * curvature)
+
+
+def curvature_for_tire_angle(tire_angle_rad: float, wheelbase_m: float) -> float:
+    """The path curvature [1/m] a front tire angle drives (the inverse of the above)."""
+    return math.tan(tire_angle_rad) / wheelbase_m
 
 
 def state_features(state: VehicleStateCommand) -> set[ViFeature]:

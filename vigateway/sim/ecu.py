@@ -24,6 +24,7 @@ from vigateway.errors import BusError
 from vigateway.messages import ReportedMode
 from vigateway.platforms.integrity import CounterCheck, RollingCounter
 from vigateway.platforms.mapping import DecodedFrame, MessageCodec, VehicleMapping
+from vigateway.safety.intake import tire_angle_for_curvature
 from vigateway.sim.model import VehicleModel, VehicleParams
 
 _NS_PER_MS = 1_000_000
@@ -116,6 +117,9 @@ class SimEcu:
         for name, value in decoded.values.items():
             if name in _CONTROL:
                 setattr(commands, _CONTROL[name], value)
+            elif name == "curvature":  # a kit that steers by curvature: its tire angle
+                wheelbase = self.mapping.platform.wheelbase_m
+                commands.steer_rad = tire_angle_for_curvature(value, wheelbase)
             elif self.model.dbw_engaged and name in _BODY:
                 self.model.command_body(name, round(value))
             elif self.model.dbw_engaged and name in _FLAGS:
