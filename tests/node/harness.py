@@ -31,7 +31,7 @@ from vigateway.platforms.base import FrameSender
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.sim.ecu import SimEcu
 
-from .monitor import SafetyMonitor
+from .monitor import RaptorMonitor, SafetyMonitor, monitor_for
 
 BASE = """
 [platform]
@@ -63,7 +63,7 @@ class Rig:
     task: asyncio.Task[None]
     channel: str
     """The virtual bus channel: another bus on it is another node."""
-    monitor: SafetyMonitor
+    monitor: SafetyMonitor | RaptorMonitor
 
     async def stream(
         self, seconds: float, make: Callable[[], object] = drive, rate_hz: float = 50
@@ -110,7 +110,10 @@ async def running(
     open_bus: Callable[[str], can.BusABC] | None = None,
     **sections: dict[str, object],
 ) -> AsyncIterator[Rig]:
-    """The rig, with ``node={...}``, ``link={...}`` or ``watchdog={...}`` changed."""
+    """The rig, with ``node={...}``, ``link={...}``, ``platform={...}`` ... changed.
+
+    The safety monitor on the bus is the platform's (the reference protocol's or Raptor's).
+    """
     config = parse_config(BASE)
     for name, changes in sections.items():
         current = getattr(config, name)
@@ -120,12 +123,12 @@ async def running(
             section = msgspec.structs.replace(current, **changes)
         config = dataclasses.replace(config, **{name: section})
     extra = {"open_bus": open_bus} if open_bus is not None else {}
-    monitor: SafetyMonitor | None = None
+    monitor: SafetyMonitor | RaptorMonitor | None = None
     try:
         async with local_system(config, wrap_send=wrap_send, **extra) as system:
             g = system.gateway
             assert isinstance(g.platform, DbcPlatform)
-            monitor = SafetyMonitor(system.channel, g.config, g.platform.mapping.dbc_path)
+            monitor = monitor_for(system.channel, g.config, g.platform.mapping.dbc_path)
             yield Rig(
                 g, system.ecu, system.client, system.shutdown, system.task, system.channel, monitor
             )

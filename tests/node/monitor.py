@@ -23,6 +23,7 @@ from pathlib import Path
 
 import can
 import cantools
+from cantools.database.can import Message
 
 from tests.platforms.test_reference_golden import crc8_j1850_bitwise
 from vigateway.config import Config
@@ -154,3 +155,174 @@ class SafetyMonitor(can.Listener):
                 self._fail(message, f"wipers {wiper} with headlights {headlight}")
         elif headlight == Headlight.OFF and wiper == Wiper.NO_COMMAND and self._wiper in _RUNNING:
             self._fail(message, f"headlights off while the wipers run ({self._wiper})")
+
+
+RAPTOR_STEERING_RATIO = 14.8  # the kit's when its config sets none (New Eagle's ROS default)
+_RAPTOR_RUNNING = (11, 12)  # AKit_FrontWiperReq: constant low and high speed
+_RAPTOR_LOW_BEAM_ON = 2  # AKit_LowBeamReq "Force Low Beam On", DBW_LowBeamState "On"
+_RAPTOR_GEARS = {1: Gear.PARK, 2: Gear.REVERSE, 3: Gear.NEUTRAL, 4: Gear.DRIVE, 5: Gear.LOW}
+_RAPTOR_ENABLES = {
+    "AKit_AccelPdlRequest": "AKit_AccelPdlEnblReq",
+    "AKit_BrakeRequest": "AKit_BrakeCtrlEnblReq",
+    "AKit_SteeringRequest": "AKit_SteerCtrlEnblReq",
+}
+
+
+class RaptorMonitor(can.Listener):
+    """Watches a Raptor kit's AKit_* requests, decoded with New Eagle's DBC.
+
+    The rules, restated from the DBC's comments and the limits (not from vigateway's mapping):
+
+    - every value finite; each request's 4-bit rolling counter one more than the last;
+    - an enabled steering request always carries a rate limit (0 is "no limit" to the kit), a
+      wheel angle within the tire-angle limit times the steering ratio, a curvature within the
+      curvature limit;
+    - speed requests within the speed limit, speed-mode acceleration and deceleration limits
+      within the acceleration limits;
+    - disengaged control requests (enable 0) ask for no speed and no acceleration;
+    - no gear other than the current one (or none) requested above the gear-shift speed;
+    - a request that runs the wipers forces the low beam on or finds it on.
+    """
+
+    def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
+        self.db = cantools.database.load_file(str(dbc), strict=False)
+        self.sm = config.safety.state_machine
+        self.steering_ratio = config.platform.steering_ratio or RAPTOR_STEERING_RATIO
+        self.violations: list[str] = []
+        self.frames: Counter[str] = Counter()
+        self.forgiven: set[bytes] = set()
+        self._lock = threading.Lock()
+        self._counters: dict[int, int] = {}
+        self._speed = 0.0
+        self._gear: int = Gear.PARK
+        self._low_beam_on = False
+        self._bus: can.BusABC | None = None
+        self._notifier: can.Notifier | None = None
+        if channel is not None:
+            self._bus = can.Bus(interface="virtual", channel=channel)
+            self._notifier = can.Notifier(self._bus, [self])
+
+    def close(self) -> None:
+        if self._notifier is not None and self._bus is not None:
+            self._notifier.stop()
+            self._bus.shutdown()
+
+    def assert_clean(self) -> None:
+        with self._lock:
+            assert self.violations == [], self.violations[:10]
+            assert sum(n for name, n in self.frames.items() if name.startswith("AKit_")) > 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame or bytes(msg.data) in self.forgiven:
+            return
+        try:
+            message = self.db.get_message_by_frame_id(msg.arbitration_id)
+        except KeyError:
+            return
+        with self._lock:
+            self.frames[message.name] += 1
+            values = message.decode(bytes(msg.data), decode_choices=False)
+            if message.name.startswith("DBW_"):
+                self._report(message.name, values)
+            elif message.name.startswith("AKit_"):
+                self._check(message, values)
+
+    def _report(self, name: str, values: dict[str, object]) -> None:
+        if name == "DBW_Misc":
+            self._speed = abs(float(values["DBW_MiscVehicleSpeed"]))
+        elif name == "DBW_PrndReport":
+            self._gear = _RAPTOR_GEARS.get(int(values["DBW_PrndStateActual"]), -1)
+        elif name == "DBW_OtherActuatorsReport":
+            self._low_beam_on = int(values["DBW_LowBeamState"]) == _RAPTOR_LOW_BEAM_ON
+
+    def _fail(self, message: cantools.database.Message, what: str) -> None:
+        self.violations.append(f"{message.name}: {what}")
+
+    def _within(
+        self, message: cantools.database.Message, name: str, value: float, lo: float, hi: float
+    ) -> None:
+        slack = message.get_signal_by_name(name).scale / 2 + 1e-9
+        if not lo - slack <= value <= hi + slack:
+            self._fail(message, f"{name} = {value} outside [{lo}, {hi}]")
+
+    def _check(self, message: cantools.database.Message, values: dict[str, object]) -> None:
+        numbers = {name: float(value) for name, value in values.items()}
+        for name, number in numbers.items():
+            if not math.isfinite(number):
+                self._fail(message, f"{name} = {number}")
+        counter = next((int(v) for n, v in numbers.items() if n.endswith("RollingCntr")), None)
+        if counter is not None:
+            last = self._counters.get(message.frame_id)
+            if last is not None and counter != (last + 1) % 16:
+                self._fail(message, f"counter {last} -> {counter}")
+            self._counters[message.frame_id] = counter
+        enable = _RAPTOR_ENABLES.get(message.name)
+        engaged = enable is not None and numbers[enable] == 1
+        rules = {
+            "AKit_AccelPdlRequest": self._accel,
+            "AKit_BrakeRequest": self._brake,
+            "AKit_SteeringRequest": self._steering,
+            "AKit_PrndRequest": self._gear_request,
+            "AKit_OtherActuators": self._body,
+        }
+        rule = rules.get(message.name)
+        if rule is not None:
+            rule(message, numbers, engaged=engaged)
+
+    def _accel(self, message: Message, n: dict[str, float], *, engaged: bool) -> None:
+        sm = self.sm
+        top = max(-sm.speed_limits.min, sm.speed_limits.max)
+        self._within(message, "AKit_SpeedReq", n["AKit_SpeedReq"], 0, top)
+        self._within(
+            message, "AKit_SpeedModeAccelLim", n["AKit_SpeedModeAccelLim"], 0, sm.accel_limits.max
+        )
+        if not engaged and (n["AKit_SpeedReq"] > 0 or n["AKit_SpeedModeAccelLim"] > 0):
+            self._fail(message, f"disengaged request asks to go: {n}")
+
+    def _brake(self, message: Message, n: dict[str, float], *, engaged: bool) -> None:
+        del engaged
+        decel = -self.sm.accel_limits.min
+        self._within(message, "AKit_SpeedModeDecelLim", n["AKit_SpeedModeDecelLim"], 0, decel)
+
+    def _steering(self, message: Message, n: dict[str, float], *, engaged: bool) -> None:
+        if not engaged:
+            return
+        sm = self.sm
+        if n["AKit_SteeringWhlAngleVelocityLim"] <= 0:
+            self._fail(message, "an enabled steering request without a rate limit")
+        if "AKit_SteeringWhlAngleReq" in n:
+            tire = max(-sm.front_wheel_limits.min, sm.front_wheel_limits.max)
+            wheel = math.degrees(tire) * self.steering_ratio
+            self._within(
+                message, "AKit_SteeringWhlAngleReq", n["AKit_SteeringWhlAngleReq"], -wheel, wheel
+            )
+        if "AKit_SteeringVehCurvatureReq" in n:
+            k = sm.curvature_limits
+            self._within(
+                message,
+                "AKit_SteeringVehCurvatureReq",
+                n["AKit_SteeringVehCurvatureReq"],
+                k.min,
+                k.max,
+            )
+
+    def _gear_request(self, message: Message, n: dict[str, float], *, engaged: bool) -> None:
+        del engaged
+        gear = _RAPTOR_GEARS.get(int(n["AKit_PrndStateReq"]))
+        moving = self._speed > self.sm.gear_shift_velocity_threshold_mps + 0.5
+        if moving and gear is not None and gear != self._gear:
+            self._fail(message, f"gear {gear} at {self._speed} m/s in gear {self._gear}")
+
+    def _body(self, message: Message, n: dict[str, float], *, engaged: bool) -> None:
+        del engaged
+        wiper = int(n["AKit_FrontWiperReq"])
+        lit = int(n["AKit_LowBeamReq"]) == _RAPTOR_LOW_BEAM_ON or self._low_beam_on
+        if wiper in _RAPTOR_RUNNING and not lit:
+            self._fail(message, f"wipers {wiper} without the low beam")
+
+
+def monitor_for(channel: str | None, config: Config, dbc: Path) -> SafetyMonitor | RaptorMonitor:
+    """The monitor of a config's platform (the reference protocol's, or the Raptor kit's)."""
+    if config.platform.name == "raptor":
+        return RaptorMonitor(channel, config, dbc)
+    return SafetyMonitor(channel, config, dbc)

@@ -7,13 +7,15 @@ import uuid
 
 import can
 import cantools
+import pytest
 
 from tests.platforms.rig import ROOT
 from tests.platforms.test_reference_golden import crc8_j1850_bitwise
 from vigateway.config import parse_config
+from vigateway.messages import Gear
 
 from .harness import BASE
-from .monitor import SafetyMonitor
+from .monitor import RaptorMonitor, SafetyMonitor
 
 DBC = ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"
 DB = cantools.database.load_file(str(DBC))
@@ -68,3 +70,70 @@ def test_the_monitor_flags_unsafe_frames() -> None:
     assert "target speed -2.0 m/s in gear 1" in text
     assert "target speed 2.0 m/s in gear 2" in text
     assert len(monitor.violations) == 10  # the command that asks nothing is no violation
+
+
+def test_the_raptor_monitor_flags_unsafe_requests() -> None:
+    from tests.platforms.rig import RAPTOR_DBC  # noqa: PLC0415
+
+    if not RAPTOR_DBC.exists():
+        pytest.skip(f"{RAPTOR_DBC} is absent (the shared real-data folder)")
+    db = cantools.database.load_file(str(RAPTOR_DBC), strict=False)
+
+    def frame(name: str, **values: float) -> can.Message:
+        message = db.get_message_by_name(name)
+        # The layouts the Raptor mapping sends: speed mode, steering-wheel angle by default.
+        mux = {s.name: 2 for s in message.signals if s.is_multiplexer}
+        mux |= {"AKit_SteeringReqType": 1} if "AKit_SteeringReqType" in mux else {}
+        mux |= {k: round(v) for k, v in values.items() if k in mux}
+        chosen = [
+            s
+            for s in message.signals
+            if s.multiplexer_ids is None or mux[s.multiplexer_signal] in s.multiplexer_ids
+        ]
+        full = {s.name: 0 for s in chosen} | mux | values
+        data = message.encode(full, strict=False)
+        return can.Message(arbitration_id=message.frame_id, is_extended_id=True, data=data)
+
+    config = parse_config('[platform]\nname = "raptor"\n')
+    monitor = RaptorMonitor(None, config, RAPTOR_DBC)
+    frames = [
+        frame("AKit_AccelPdlRequest", AKit_AccelPdlEnblReq=1, AKit_SpeedReq=5.0),  # fine
+        frame(
+            "AKit_AccelPdlRequest",
+            AKit_AccelPdlEnblReq=1,
+            AKit_SpeedReq=60.0,
+            AKit_AccelPdlRollingCntr=1,
+        ),  # too fast
+        frame("AKit_AccelPdlRequest", AKit_SpeedReq=1.0, AKit_AccelPdlRollingCntr=3),  # skip, go
+        frame("AKit_BrakeRequest", AKit_SpeedModeDecelLim=9.0),  # beyond the accel limits
+        frame("AKit_SteeringRequest", AKit_SteerCtrlEnblReq=1),  # no rate limit
+        frame(
+            "AKit_SteeringRequest",
+            AKit_SteerCtrlEnblReq=1,
+            AKit_SteeringReqType=2,
+            AKit_SteeringVehCurvatureReq=0.5,
+            AKit_SteeringWhlAngleVelocityLim=230,
+            AKit_SteerRollingCntr=1,
+        ),  # a curvature past the limit
+        frame("DBW_Misc", DBW_MiscVehicleSpeed=10.0),
+        frame("DBW_PrndReport", DBW_PrndStateActual=4),
+        frame("AKit_PrndRequest", AKit_PrndStateReq=2),  # Reverse at 10 m/s in Drive
+        frame("AKit_PrndRequest", AKit_PrndStateReq=0, AKit_PrndRollingCntr=1),  # none: fine
+        frame("AKit_OtherActuators", AKit_FrontWiperReq=11),  # wipers, the low beam off
+        frame(
+            "AKit_OtherActuators", AKit_FrontWiperReq=11, AKit_LowBeamReq=2, AKit_OtherRollingCntr=1
+        ),  # fine
+    ]
+    for f in frames:
+        monitor.on_message_received(f)
+    text = "\n".join(monitor.violations)
+    assert "AKit_SpeedReq = 60.0 outside" in text
+    assert "counter 1 -> 3" in text
+    assert "disengaged request asks to go" in text
+    assert "AKit_SpeedModeDecelLim = 9.0 outside" in text
+    assert "without a rate limit" in text
+    assert "AKit_SteeringVehCurvatureReq = 0.5 outside" in text
+    assert f"gear {int(Gear.REVERSE)} at 10.0" in text
+    assert f"m/s in gear {int(Gear.DRIVE)}" in text
+    assert "wipers 11 without the low beam" in text
+    assert len(monitor.violations) == 8, monitor.violations

@@ -44,6 +44,10 @@ rolling back in Drive reads as backwards), else from the gear (``sign_from_gear`
 ``dbw.ready`` (the kit could be enabled) makes the enable handshake's feedback "ready and no
 driver override" instead of ``dbw.engaged``.
 
+A control message may be mapped once per control command kind, ``control_kinds = [...]`` (the
+gateway's ``node.control_command`` picks the one it sends): a kit that steers by angle for
+Ackermann commands and by ``curvature`` for high-level ones has a layout for each.
+
 A message's ``when_disengaged = "zero"`` sends its disengaged frames with every signal neutral
 (constants and floors too) but the multiplexers that fix its layout.
 
