@@ -30,8 +30,8 @@ import cantools
 import msgspec
 
 from vigateway.bus import ManagedBus
-from vigateway.client import GatewayClient
 from vigateway.config import parse_config
+from vigateway.link.client import GatewayClient
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,

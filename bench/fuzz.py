@@ -31,10 +31,11 @@ except ImportError:
 with atheris.instrument_imports():
     import can
 
-    from vigateway import messages, wire
+    from vigateway import messages
     from vigateway.config import LinkSection, parse_config
+    from vigateway.link import protocol
+    from vigateway.link.server import LinkServer, Received
     from vigateway.messages import ViFeature
-    from vigateway.node.ingest import LinkServer, Received
     from vigateway.platforms.dbc import DbcPlatform
     from vigateway.platforms.factory import build_platform
     from vigateway.safety import SafetyStateMachine
@@ -76,7 +77,7 @@ def link(data: bytes) -> None:
     if QUEUE.qsize():
         item = QUEUE.get_nowait()
         assert item is not None
-        model = wire.to_message(item.message)
+        model = protocol.to_message(item.message)
         if model is not None:
             arrived_ns = 10**15 + TALLY["inputs"] * 20_000_000
             result = INTAKE.accept(model, arrived_ns)
@@ -129,7 +130,7 @@ def seeds(kind: str) -> list[bytes]:
             messages.VehicleStateCommand(gear=messages.Gear.DRIVE, wiper=messages.Wiper.LOW),
             messages.RawControlCommand(throttle=10, brake=0, front_steer=5),
         ]
-        out = [wire.encode_command(c, json=j) for c in commands for j in (True, False)]
+        out = [protocol.encode_command(c, json=j) for c in commands for j in (True, False)]
         return [*out, b'{"type": "subscribe"}', b'{"type": "mode_change_request", "mode": 1}']
     out = []
     for i, codec in enumerate(PLATFORM.mapping.rx):

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from vigateway.auth import HEADER_BYTES, AuthError, Signer, Verifier, is_signed, load_key, sign
 from vigateway.config import parse_config
-from vigateway.errors import ConfigError
+from vigateway.errors import ConfigError, RefusalError
+from vigateway.link.auth import HEADER_BYTES, Signer, Verifier, is_signed, load_key, sign
 
 KEY = b"k" * 32
 NOW = 1_800_000_000_000_000_000
@@ -38,7 +38,7 @@ def test_a_signed_datagram_verifies_to_its_message() -> None:
     ],
 )
 def test_bad_datagrams_are_refused(make: object, code: str) -> None:
-    with pytest.raises(AuthError) as info:
+    with pytest.raises(RefusalError) as info:
         verifier().verify(make())  # type: ignore[operator]
     assert info.value.code == code
 
@@ -48,7 +48,7 @@ def test_a_datagram_is_accepted_once_whoever_resends_it() -> None:
     first = sign(KEY, 10, b"{}", stamp_ns=NOW)
     v.verify(first)
     for _ in range(50):  # the address it comes from is not part of the check
-        with pytest.raises(AuthError) as info:
+        with pytest.raises(RefusalError) as info:
             v.verify(first)
         assert info.value.code == "replay"
     v.verify(sign(KEY, 9, b"{}", stamp_ns=NOW))  # another datagram (another signer's sequence)
@@ -68,7 +68,7 @@ def test_the_replay_cache_is_bounded() -> None:
     v = Verifier(KEY, max_age_ms=1000, clock=lambda: NOW, max_cached=3)
     for seq in range(3):
         v.verify(sign(KEY, seq, b"{}", stamp_ns=NOW))
-    with pytest.raises(AuthError) as info:
+    with pytest.raises(RefusalError) as info:
         v.verify(sign(KEY, 3, b"{}", stamp_ns=NOW))
     assert info.value.code == "replay_cache_full"
     assert len(v._seen) == 3

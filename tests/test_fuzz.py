@@ -30,11 +30,12 @@ from hypothesis import strategies as st
 
 from tests.node.harness import BASE
 from tests.node.monitor import SafetyMonitor
-from vigateway import wire
 from vigateway.bus import ManagedBus
 from vigateway.config import LinkSection, parse_config
+from vigateway.errors import RefusalError
+from vigateway.link import protocol
+from vigateway.link.server import LinkServer, Received
 from vigateway.node.gateway import Gateway
-from vigateway.node.ingest import LinkServer, Received
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform
 
@@ -101,13 +102,13 @@ _datagrams = st.binary(max_size=300) | st.builds(_encode, _objects, st.booleans(
 @given(_datagrams)
 def test_any_datagram_decodes_or_is_refused_with_a_code(data: bytes) -> None:
     try:
-        message = wire.decode(data)
-    except wire.WireError as err:
-        refusal: wire.WireError | None = err
+        message = protocol.decode(data)
+    except RefusalError as err:
+        refusal: RefusalError | None = err
     else:
         refusal = None
         assert isinstance(message, msgspec.Struct)
-        wire.to_message(message)  # every accepted message becomes a message-model object
+        protocol.to_message(message)  # every accepted message becomes a message-model object
     if refusal is not None:
         assert refusal.code in CODES
         assert refusal.reason
@@ -141,7 +142,7 @@ def test_the_link_server_accounts_for_every_datagram(batch: list[tuple[bytes, in
     assert queue.qsize() == c["accepted"]
     assert len(replies.sent) == rejected
     for reply in replies.sent:
-        answer = wire.decode_outbound(reply)
+        answer = protocol.decode_outbound(reply)
         assert answer["type"] == "error"
         assert answer["code"] in CODES | {"auth_required"}
 
@@ -238,22 +239,21 @@ def _run(steps: list[tuple[Any, ...]]) -> None:  # noqa: PLR0915 (one loop over 
                     monitor.on_message_received(frame)  # the monitor learns the vehicle's state
             elif kind == "command":
                 _, speed, accel, steer, (how, value) = step
-                msg = wire.AckermannIn(
+                msg = protocol.AckermannIn(
                     stamp_ns=clock.now_ns - value * MS if how == "age" else value,
-                    lateral=wire.Lateral(steering_tire_angle=steer),
-                    longitudinal=wire.Longitudinal(speed=speed, acceleration=accel),
+                    lateral=protocol.Lateral(steering_tire_angle=steer),
+                    longitudinal=protocol.Longitudinal(speed=speed, acceleration=accel),
                 )
                 gateway.handle(Received(msg, ("127.0.0.1", 1), True, clock.now_ns, replies))
             elif kind == "state":
                 _, gear, blinker, headlight, wiper = step
-                msg_state = wire.StateIn(
+                msg_state = protocol.StateIn(
                     gear=gear, blinker=blinker, headlight=headlight, wiper=wiper
                 )
                 gateway.handle(Received(msg_state, ("127.0.0.1", 1), True, clock.now_ns, replies))
             elif kind == "mode":
-                gateway.handle(
-                    Received(wire.ModeChangeIn(mode=step[1]), ("127.0.0.1", 1), True, 0, replies)
-                )
+                mode = protocol.ModeChangeIn(mode=step[1])
+                gateway.handle(Received(mode, ("127.0.0.1", 1), True, 0, replies))
             else:
                 clock.now_ns += step[1] * MS
             clock.now_ns += 20 * MS

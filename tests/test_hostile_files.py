@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from vigateway.auth import load_key
 from vigateway.cli import main
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
 from vigateway.files import read_small_file
+from vigateway.link.auth import load_key
 
 
 @pytest.fixture

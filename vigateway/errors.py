@@ -33,5 +33,17 @@ class LinkError(VigatewayError):
     """The command link cannot listen where it was told to."""
 
 
+class RefusalError(VigatewayError):
+    """A datagram the link refuses: not a message, or not signed right.
+
+    ``code`` says which way; it is what the error reply to the sender carries.
+    """
+
+    def __init__(self, code: str, reason: str) -> None:
+        super().__init__(reason)
+        self.code = code
+        self.reason = reason
+
+
 class OutputError(VigatewayError):
     """An output (a file, a directory, stdout) cannot be written."""

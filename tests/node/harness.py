@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import can
 import msgspec
 
-from vigateway.client import GatewayClient
 from vigateway.config import parse_config
+from vigateway.link.client import GatewayClient
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from vigateway.client import GatewayClient
+from vigateway.link.client import GatewayClient
 from vigateway.messages import Gear, VehicleStateCommand
 
 from .harness import drive

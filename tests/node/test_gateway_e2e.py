@@ -15,9 +15,9 @@ import can
 import msgspec
 import pytest
 
-from vigateway import wire
-from vigateway.client import GatewayClient
 from vigateway.errors import BusError
+from vigateway.link import protocol
+from vigateway.link.client import GatewayClient
 from vigateway.messages import (
     AckermannControlCommand,
     Blinker,
@@ -251,7 +251,7 @@ async def test_the_unix_socket_link(tmp_path: Path) -> None:
             sock.sendto(b'{"type": "teleport"}', str(path))
             reply = msgspec.json.decode(await asyncio.wait_for(loop.sock_recv(sock, 4096), 2))
             assert reply["code"] == "unknown_type"
-            command = wire.encode_command(drive())
+            command = protocol.encode_command(drive())
             before = rig.gateway.link.counts["accepted"]
             sock.sendto(command, str(path))
             await rig.until(lambda: rig.gateway.link.counts["accepted"] > before, timeout=2)
@@ -267,7 +267,7 @@ async def test_the_unix_socket_takes_only_allowed_users(tmp_path: Path, allowed:
             sock.bind(str(tmp_path / "client.sock"))
             sock.setblocking(False)
             loop = asyncio.get_running_loop()
-            sock.sendto(wire.encode_command(drive()), str(path))
+            sock.sendto(protocol.encode_command(drive()), str(path))
             sock.sendto(b"{" + b" " * 5000, str(path))  # oversize, whoever sends it
             if allowed:
                 await rig.until(lambda: rig.gateway.link.counts["accepted"] == 1, timeout=2)

@@ -14,11 +14,11 @@ from pathlib import Path
 import msgspec
 import pytest
 
-from vigateway import wire
-from vigateway.auth import Signer, Verifier
 from vigateway.config import LinkSection
 from vigateway.errors import LinkError
-from vigateway.node.ingest import LinkServer, Received
+from vigateway.link import protocol
+from vigateway.link.auth import Signer, Verifier
+from vigateway.link.server import LinkServer, Received
 
 KEY = b"k" * 32
 ENGAGE = b'{"type": "mode_change_request", "mode": 1}'
@@ -37,7 +37,7 @@ class _Replies:
         pass
 
     def codes(self) -> list[str]:
-        return [str(wire.decode_outbound(d).get("code")) for d, _ in self.sent]
+        return [str(protocol.decode_outbound(d).get("code")) for d, _ in self.sent]
 
 
 def _server(**settings: object) -> tuple[LinkServer, asyncio.Queue[Received | None]]:

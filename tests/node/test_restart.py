@@ -14,8 +14,8 @@ import can
 import pytest
 
 from vigateway.bus import ManagedBus
-from vigateway.client import GatewayClient
 from vigateway.config import parse_config
+from vigateway.link.client import GatewayClient
 from vigateway.messages import Gear, VehicleStateCommand
 from vigateway.node.gateway import Gateway
 from vigateway.platforms.dbc import DbcPlatform

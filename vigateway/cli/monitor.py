@@ -14,9 +14,9 @@ import time
 from collections import deque
 from typing import Any, TextIO
 
-from vigateway.auth import load_key
 from vigateway.cli.send import add_link_arguments
-from vigateway.client import GatewayClient
+from vigateway.link.auth import load_key
+from vigateway.link.client import GatewayClient
 
 
 def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -385,7 +385,7 @@ def _gateway(args: argparse.Namespace) -> int:
 async def run_against_log(config: Config, args: argparse.Namespace) -> int:  # noqa: PLR0915
     """The gateway on a virtual bus; the log's vehicle side played onto it; its reports out."""
     from vigateway.cli.replay import Frames, check_not_an_input  # noqa: PLC0415
-    from vigateway.client import GatewayClient  # noqa: PLC0415
+    from vigateway.link.client import GatewayClient  # noqa: PLC0415
     from vigateway.node.gateway import Gateway  # noqa: PLC0415
     from vigateway.platforms.factory import build_platform  # noqa: PLC0415
 

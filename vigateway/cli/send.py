@@ -18,11 +18,11 @@ from typing import TextIO
 
 import msgspec
 
-from vigateway import wire
-from vigateway.auth import load_key
 from vigateway.cli.options import port_number, positive_number
-from vigateway.client import GatewayClient
-from vigateway.errors import ConfigError
+from vigateway.errors import ConfigError, RefusalError
+from vigateway.link import protocol
+from vigateway.link.auth import load_key
+from vigateway.link.client import GatewayClient
 
 _CONTROL_TAGS = {
     "ackermann_control_command",
@@ -71,8 +71,8 @@ def load_script(path: str) -> list[dict[str, object]]:
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         try:
-            message = wire.decode(line.encode())
-        except wire.WireError as err:
+            message = protocol.decode(line.encode())
+        except RefusalError as err:
             raise ConfigError(err.reason, path=path, key=f"line {number}") from err
         obj = msgspec.to_builtins(message)
         assert isinstance(obj, dict)  # noqa: S101 (a struct encodes to a dict)

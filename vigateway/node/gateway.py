@@ -1,6 +1,6 @@
 """The gateway: four tasks under one TaskGroup, between the command link and the CAN bus.
 
-- **ingest**: the command link (:mod:`vigateway.node.ingest`) queues accepted messages;
+- **ingest**: the command link (:mod:`vigateway.link.server`) queues accepted messages;
 - **safety**: drops old and out-of-order commands, low-pass filters them if configured, makes
   them safe with :class:`~vigateway.safety.SafetyStateMachine` and publishes every report;
 - **can**: every ``cycle_time_ms``, on absolute monotonic deadlines, sends the latest safe
@@ -37,11 +37,12 @@ import can
 import msgspec
 import structlog
 
-from vigateway import wire
-from vigateway.auth import Verifier, load_key
 from vigateway.bus import BusReader, ManagedBus
 from vigateway.config import Config
 from vigateway.errors import BusError
+from vigateway.link import protocol
+from vigateway.link.auth import Verifier, load_key
+from vigateway.link.server import LinkServer, Received
 from vigateway.messages import (
     AckermannControlCommand,
     ControlCommand,
@@ -51,7 +52,6 @@ from vigateway.messages import (
     ViFeature,
 )
 from vigateway.node.bushealth import BusHealth, BusHealthConfig
-from vigateway.node.ingest import LinkServer, Received
 from vigateway.node.sdnotify import SdNotify
 from vigateway.platforms.base import PlatformInterface, PlatformStatus
 from vigateway.safety import SafetyStateMachine, StopConfig
@@ -764,9 +764,9 @@ def _resolve(future: asyncio.Future[None]) -> None:
         future.set_result(None)
 
 
-def _model(message: wire.Inbound) -> Message:
+def _model(message: protocol.Inbound) -> Message:
     """The intake's value of a link message."""
-    model = wire.to_message(message)
+    model = protocol.to_message(message)
     assert model is not None  # noqa: S101 (the link queues commands and mode changes only)
     return model
 

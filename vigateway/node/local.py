@@ -17,8 +17,8 @@ import can
 import msgspec
 
 from vigateway.bus import ManagedBus
-from vigateway.client import GatewayClient
 from vigateway.config import Config
+from vigateway.link.client import GatewayClient
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.platforms.base import FrameSender

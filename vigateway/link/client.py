@@ -19,9 +19,9 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
-from vigateway import wire
-from vigateway.auth import Signer
-from vigateway.errors import LinkError
+from vigateway.errors import LinkError, RefusalError
+from vigateway.link import protocol
+from vigateway.link.auth import Signer
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -29,8 +29,8 @@ class _Protocol(asyncio.DatagramProtocol):
         self.inbox = inbox
 
     def datagram_received(self, data: bytes, addr: object) -> None:
-        with contextlib.suppress(wire.WireError, asyncio.QueueFull):
-            self.inbox.put_nowait(wire.decode_outbound(data))
+        with contextlib.suppress(RefusalError, asyncio.QueueFull):
+            self.inbox.put_nowait(protocol.decode_outbound(data))
 
     def error_received(self, exc: Exception) -> None:
         del exc  # the gateway is not listening (yet): replies simply do not come
@@ -75,11 +75,11 @@ class GatewayClient:
         """Send a command of the message model (stamped now if it has no stamp)."""
         if getattr(command, "stamp_ns", None) == 0:
             command = replace(command, stamp_ns=time.monotonic_ns())  # type: ignore[type-var]
-        self.send_bytes(wire.encode_command(command, json=self.json))
+        self.send_bytes(protocol.encode_command(command, json=self.json))
 
     def send_dict(self, obj: dict[str, object]) -> None:
         """Send a message given as a dict with its ``type``."""
-        self.send_bytes(wire.encode(obj, json=self.json))
+        self.send_bytes(protocol.encode(obj, json=self.json))
 
     def engage(self) -> None:
         """Ask the gateway to engage the DBW system."""

@@ -18,6 +18,7 @@ from typing import Annotated, Literal
 import msgspec
 
 from vigateway import messages as m
+from vigateway.errors import RefusalError
 
 Finite = Annotated[float, msgspec.Meta(ge=-1e9, le=1e9)]
 Code = Annotated[int, msgspec.Meta(ge=0, le=255)]
@@ -115,15 +116,6 @@ _json_encoder = msgspec.json.Encoder()
 _msgpack_encoder = msgspec.msgpack.Encoder()
 
 
-class WireError(ValueError):
-    """A datagram that is not a valid message; ``code`` says which way."""
-
-    def __init__(self, code: str, reason: str) -> None:
-        super().__init__(reason)
-        self.code = code
-        self.reason = reason
-
-
 def is_json(data: bytes) -> bool:
     """Whether a datagram is JSON (else msgpack)."""
     return data.lstrip()[:1] == b"{"
@@ -132,7 +124,7 @@ def is_json(data: bytes) -> bool:
 def decode(data: bytes) -> Inbound:
     """Decode and validate one inbound datagram."""
     if not is_json(data) and data[:1] not in _MSGPACK_MAPS:
-        raise WireError("malformed", "neither a JSON object nor a msgpack map")
+        raise RefusalError("malformed", "neither a JSON object nor a msgpack map")
     try:
         if is_json(data):
             return _json_decoder.decode(data)
@@ -142,9 +134,9 @@ def decode(data: bytes) -> Inbound:
         code = "unknown_type" if "Invalid value" in text and "`$.type`" in text else "invalid"
         if "missing required field `type`" in text:
             code = "missing_type"
-        raise WireError(code, text) from err
+        raise RefusalError(code, text) from err
     except msgspec.DecodeError as err:
-        raise WireError(
+        raise RefusalError(
             "malformed", f"not {'JSON' if is_json(data) else 'msgpack'}: {err}"
         ) from err
 
@@ -219,7 +211,7 @@ def decode_outbound(data: bytes) -> dict[str, object]:
     try:
         obj = msgspec.json.decode(data) if is_json(data) else msgspec.msgpack.decode(data)
     except msgspec.DecodeError as err:
-        raise WireError("malformed", str(err)) from err
+        raise RefusalError("malformed", str(err)) from err
     if not isinstance(obj, dict) or "type" not in obj:
-        raise WireError("missing_type", "a report is an object with a type")
+        raise RefusalError("missing_type", "a report is an object with a type")
     return obj

@@ -25,21 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from vigateway.errors import ConfigError
+from vigateway.errors import ConfigError, RefusalError
 from vigateway.files import read_small_file
 
 MAGIC = b"VGA1"
 _HEADER = struct.Struct(">4sQQ32s")
 HEADER_BYTES = _HEADER.size
-
-
-class AuthError(ValueError):
-    """A datagram that fails authentication; ``code`` says which way."""
-
-    def __init__(self, code: str, reason: str) -> None:
-        super().__init__(reason)
-        self.code = code
-        self.reason = reason
 
 
 def load_key(path: str | Path) -> bytes:
@@ -88,19 +79,19 @@ class Verifier:
     """Accepted MACs -> when they were accepted, oldest first."""
 
     def verify(self, data: bytes) -> bytes:
-        """The message inside a signed datagram, or AuthError."""
+        """The message inside a signed datagram, or RefusalError."""
         if not is_signed(data):
-            raise AuthError("auth_required", "this gateway takes signed datagrams only")
+            raise RefusalError("auth_required", "this gateway takes signed datagrams only")
         if len(data) < HEADER_BYTES:
-            raise AuthError("bad_mac", "truncated signature header")
+            raise RefusalError("bad_mac", "truncated signature header")
         _, seq, stamp_ns, mac = _HEADER.unpack_from(data)
         message = data[HEADER_BYTES:]
         if not hmac.compare_digest(mac, _mac(self.key, seq, stamp_ns, message)):
-            raise AuthError("bad_mac", "the signature does not match")
+            raise RefusalError("bad_mac", "the signature does not match")
         now_ns = self.clock()
         max_age_ns = round(self.max_age_ms * 1_000_000)
         if abs(now_ns - stamp_ns) > max_age_ns:
-            raise AuthError(
+            raise RefusalError(
                 "too_old", f"stamp outside {self.max_age_ms:g} ms of the gateway's clock"
             )
         seen = self._seen
@@ -109,9 +100,11 @@ class Verifier:
         while seen and next(iter(seen.values())) < now_ns - 2 * max_age_ns:
             seen.popitem(last=False)
         if mac in seen:
-            raise AuthError("replay", "this datagram was accepted already")
+            raise RefusalError("replay", "this datagram was accepted already")
         if len(seen) >= self.max_cached:
-            raise AuthError("replay_cache_full", "too many signed datagrams within the age window")
+            raise RefusalError(
+                "replay_cache_full", "too many signed datagrams within the age window"
+            )
         seen[mac] = now_ns
         return message
 

@@ -3,9 +3,9 @@
 Every datagram is checked before anything else happens: from a user not allowed on the Unix
 socket (``unix_allowed_uids``: the sender's uid as the kernel attests it, ``SCM_CREDENTIALS``,
 since ``SO_PEERCRED`` only serves connected sockets), too big (dropped before parsing), too
-fast for its sender, not signed when a key is set (see :mod:`vigateway.auth`), not a message
-(see :mod:`vigateway.wire`), or the queue to the safety task full: each gets an ``error`` reply
-with a code and a reason, is counted, and changes nothing.
+fast for its sender, not signed when a key is set (see :mod:`vigateway.link.auth`), not a
+message (see :mod:`vigateway.link.protocol`), or the queue to the safety task full: each gets an
+``error`` reply with a code and a reason, is counted, and changes nothing.
 
 Bounded by construction: a sender is remembered (its rate limit, its encoding, its
 subscription) only once one of its datagrams authenticated and decoded, and at most
@@ -37,10 +37,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from vigateway import wire
-from vigateway.auth import HEADER_BYTES, AuthError, Verifier, is_signed
 from vigateway.config import LinkSection
-from vigateway.errors import LinkError
+from vigateway.errors import LinkError, RefusalError
+from vigateway.link import protocol
+from vigateway.link.auth import HEADER_BYTES, Verifier, is_signed
 
 Address = Any  # (host, port) for UDP, a path for a Unix socket
 _UCRED = struct.Struct("iII")  # struct ucred: pid, uid, gid
@@ -65,7 +65,7 @@ class Transport(Protocol):
 class Received:
     """One accepted message, with where it came from and when (monotonic ns)."""
 
-    message: wire.Inbound
+    message: protocol.Inbound
     addr: Address
     json: bool
     arrived_ns: int
@@ -97,7 +97,7 @@ class LinkServer:
     _unix_id: tuple[int, int] | None = None
     udp_address: tuple[str, int] | None = None
     verifier: Verifier | None = None
-    """Set: only signed datagrams are accepted (see :mod:`vigateway.auth`)."""
+    """Set: only signed datagrams are accepted (see :mod:`vigateway.link.auth`)."""
 
     async def start(self) -> None:
         """Open the UDP endpoint (and the Unix socket, if configured)."""
@@ -158,22 +158,22 @@ class LinkServer:
         """
         now_ns = time.monotonic_ns()
         self.counts["datagrams"] += 1
-        json = wire.is_json(data[HEADER_BYTES:] if is_signed(data) else data)
+        json = protocol.is_json(data[HEADER_BYTES:] if is_signed(data) else data)
         refused = self._refusal(data, addr, transport=transport, uid=uid, now_ns=now_ns)
         if refused is not None:
             return self.reject(addr, transport, json, *refused)
         try:
             if self.verifier is not None:
                 data = self.verifier.verify(data)
-            message = wire.decode(data)
-        except (AuthError, wire.WireError) as err:
+            message = protocol.decode(data)
+        except RefusalError as err:
             return self.reject(addr, transport, json, err.code, err.reason)
         sender = self._sender(addr, now_ns)
         if sender is None:
             return self.reject(addr, transport, json, "too_many_senders", "the link is full")
         sender.json = json
         sender.transport = transport
-        if isinstance(message, wire.SubscribeIn):
+        if isinstance(message, protocol.SubscribeIn):
             return self._subscribe(addr, sender, now_ns)
         try:
             self.queue.put_nowait(Received(message, addr, json, now_ns, transport))
@@ -289,7 +289,7 @@ class LinkServer:
             self.counts["unanswerable"] += 1  # an unbound Unix client has no address
             return
         try:
-            transport.sendto(wire.encode(obj, json=json), addr)
+            transport.sendto(protocol.encode(obj, json=json), addr)
         except OSError:
             self.counts["send_failed"] += 1
 
