@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import dataclasses
 import os
 import signal
@@ -23,13 +24,14 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 import can
 import cantools
 import msgspec
 
-from vigateway.bus import ManagedBus
+from vigateway.bus import BusSettings
 from vigateway.config import parse_config
 from vigateway.link.client import GatewayClient
 from vigateway.messages import (
@@ -41,12 +43,12 @@ from vigateway.messages import (
 )
 from vigateway.node.gateway import Gateway
 from vigateway.node.local import local_system
-from vigateway.platforms.base import FrameSender
-from vigateway.platforms.factory import build_platform
+from vigateway.node.system import System, open_system
+from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase
 
 ROOT = Path(__file__).resolve().parents[1]
-DB = cantools.database.load_file(str(ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"))
+DB = cantools.database.load_file(str(ROOT / "dbc" / "vigateway_dbw.dbc"))
 CONTROL = DB.get_message_by_name("VGW_ControlCmd")
 CONFIG = """
 [platform]
@@ -94,27 +96,25 @@ def command(speed: float) -> AckermannControlCommand:
     )
 
 
-async def _gateway_alone(
-    cycle_ms: int, *, prompt: bool
-) -> tuple[Gateway, asyncio.Task[None], asyncio.Event, str]:
+@contextlib.asynccontextmanager
+async def _gateway_alone(cycle_ms: int, *, prompt: bool) -> AsyncIterator[System]:
     """The gateway with no vehicle in the process (reports never come: no startup timeout)."""
     config = parse_config(
         CONFIG.format(cycle=cycle_ms, prompt=str(prompt).lower()) + "startup_timeout_ms = 600000\n"
     )
     config = dataclasses.replace(config, link=msgspec.structs.replace(config.link, udp_port=0))
-    channel = f"alone-{uuid.uuid4().hex}"
-    bus = ManagedBus(lambda: can.Bus(interface="virtual", channel=channel))
-    gateway = Gateway(config, bus, build_platform(config, bus))
-    shutdown = asyncio.Event()
-    task = asyncio.create_task(gateway.run(shutdown))
-    while gateway.link.udp_address is None:
-        await asyncio.sleep(0.01)
-    return gateway, task, shutdown, channel
+    settings = BusSettings(interface="virtual", channel=f"alone-{uuid.uuid4().hex}")
+    async with open_system(config, bus=settings) as system:
+        yield system
 
 
 async def latency_gateway(n: int, rate_hz: float) -> list[float]:
     """Datagram sent -> its frame on the bus, through the gateway alone (us)."""
-    gateway, task, shutdown, channel = await _gateway_alone(20, prompt=True)
+    async with _gateway_alone(20, prompt=True) as system:
+        return await _latency(system.gateway, system.settings.channel, n, rate_hz)
+
+
+async def _latency(gateway: Gateway, channel: str, n: int, rate_hz: float) -> list[float]:
     listener_bus = can.Bus(interface="virtual", channel=channel)
     arrivals = Arrivals()
     notifier = can.Notifier(listener_bus, [arrivals])
@@ -135,9 +135,6 @@ async def latency_gateway(n: int, rate_hz: float) -> list[float]:
     client.close()
     notifier.stop()
     listener_bus.shutdown()
-    shutdown.set()
-    await task
-    gateway.bus.shutdown()
     return [(arrivals.seen[k] - t) / 1e3 for k, t in sent.items() if k in arrivals.seen]
 
 
@@ -188,22 +185,22 @@ async def latency_floor(n: int, rate_hz: float) -> list[float]:
 
 async def tx_timing_gateway(seconds: float) -> tuple[list[float], float]:
     """The gateway alone, cycling at 100 Hz."""
-    gateway, task, shutdown, channel = await _gateway_alone(10, prompt=False)
-    sink = can.Bus(interface="virtual", channel=channel)
-    await asyncio.sleep(0.5)
-    gateway.tx_lateness_ns.clear()
-    cpu0, wall0 = time.process_time(), time.monotonic()
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        while sink.recv(0) is not None:
-            pass
-        await asyncio.sleep(0.05)
-    cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
-    late = [x / 1e3 for x in gateway.tx_lateness_ns]
-    shutdown.set()
-    await task
-    gateway.bus.shutdown()
-    sink.shutdown()
+    async with _gateway_alone(10, prompt=False) as system:
+        gateway = system.gateway
+        sink = can.Bus(interface="virtual", channel=system.settings.channel)
+        try:
+            await asyncio.sleep(0.5)
+            gateway.tx_lateness_ns.clear()
+            cpu0, wall0 = time.process_time(), time.monotonic()
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                while sink.recv(0) is not None:
+                    pass
+                await asyncio.sleep(0.05)
+            cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
+            late = [x / 1e3 for x in gateway.tx_lateness_ns]
+        finally:
+            sink.shutdown()
     return late, cpu
 
 

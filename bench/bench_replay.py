@@ -30,14 +30,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from vigateway.cli.replay import decode_logs
-from vigateway.cli.replay_more import frames_of, play
 from vigateway.replay.candump import read_candump
+from vigateway.replay.decode import decode_logs
+from vigateway.replay.player import frames_of, play
 
 ROOT = Path(__file__).resolve().parents[1]
 REALDATA = ROOT.parent / "shared" / "realdata"
 HYUNDAI = REALDATA / "opendbc" / "cantools_patched" / "hyundai_can_generated.patched.dbc"
-REFERENCE = ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"
+REFERENCE = ROOT / "dbc" / "vigateway_dbw.dbc"
 
 
 def generate(path: Path, db: cantools.database.can.Database, frames: int, rate_hz: float) -> None:

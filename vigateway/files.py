@@ -11,8 +11,12 @@ from __future__ import annotations
 import os
 import stat
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from vigateway.errors import ConfigError
+from vigateway.errors import ConfigError, DbcError
+
+if TYPE_CHECKING:
+    import cantools
 
 SMALL_FILE_BYTES = 16 * 1024 * 1024
 """The largest config, mapping, key or DBC file read (the biggest real DBCs are about 1 MB)."""
@@ -62,3 +66,28 @@ def check_output_path(path: str | Path, what: str) -> None:
         raise ConfigError(f"{what}: is a directory", path=str(p))
     if not os.access(parent, os.W_OK):
         raise ConfigError(f"{what}: the directory is not writable", path=str(p))
+
+
+def package_file(relative: str) -> Path:
+    """A file installed with the package (``dbc/``, ``platforms/mappings/``)."""
+    return Path(__file__).resolve().parent / relative
+
+
+def load_dbc(path: str | Path, *, strict: bool = True) -> cantools.database.can.Database:
+    """Load a DBC file (cantools' ``strict``: overlapping signals refused), or DbcError.
+
+    The gateway's mappings load strictly; replay reads any DBC cantools can (``strict=False``),
+    as ``cantools decode`` does. cantools is imported here, not with this module.
+    """
+    import cantools  # noqa: PLC0415 (loading a config must not import it)
+
+    check_regular(path)
+    try:
+        db = cantools.database.load_file(str(path), database_format="dbc", strict=strict)
+    except FileNotFoundError as err:
+        raise DbcError(f"{path}: DBC not found") from err
+    except Exception as err:  # cantools raises many kinds for a bad file
+        raise DbcError(f"{path}: not a valid DBC: {err}") from err
+    if not isinstance(db, cantools.database.can.Database):  # pragma: no cover - dbc format
+        raise DbcError(f"{path}: not a CAN database")
+    return db

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import can
 
+from vigateway.bus import BusSettings
 from vigateway.errors import BusError
 
 
@@ -61,10 +62,11 @@ class FaultyBus(can.BusABC):
         super().shutdown()
 
 
-def opener(faults: BusFaults) -> Callable[[str], can.BusABC]:
+def opener(faults: BusFaults) -> Callable[[BusSettings], can.BusABC]:
     """``open_bus`` for the rig: a faulty bus, or BusError while the interface is down."""
 
-    def open_bus(channel: str) -> can.BusABC:
+    def open_bus(settings: BusSettings) -> can.BusABC:
+        channel = settings.channel
         if faults.down:
             msg = f"cannot open socketcan bus {channel!r}: [Errno 19] No such device"
             raise BusError(msg)

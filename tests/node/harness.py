@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import can
 import msgspec
 
+from vigateway.bus import BusSettings
 from vigateway.config import parse_config
 from vigateway.link.client import GatewayClient
 from vigateway.messages import (
@@ -27,8 +28,8 @@ from vigateway.messages import (
 )
 from vigateway.node.gateway import Gateway
 from vigateway.node.local import local_system
-from vigateway.platforms.base import FrameSender
 from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.interface import FrameSender
 from vigateway.sim.ecu import SimEcu
 
 from .monitor import RaptorMonitor, SafetyMonitor, monitor_for
@@ -107,7 +108,7 @@ class Rig:
 @contextlib.asynccontextmanager
 async def running(
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
-    open_bus: Callable[[str], can.BusABC] | None = None,
+    open_bus: Callable[[BusSettings], can.BusABC] | None = None,
     **sections: dict[str, object],
 ) -> AsyncIterator[Rig]:
     """The rig, with ``node={...}``, ``link={...}``, ``platform={...}`` ... changed.

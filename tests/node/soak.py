@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import can
 
-from vigateway.platforms.base import FrameSender
+from vigateway.platforms.interface import FrameSender
 
 from .harness import Rig, drive, running
 

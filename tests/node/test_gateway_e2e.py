@@ -27,7 +27,7 @@ from vigateway.messages import (
     VehicleStateCommand,
     Wiper,
 )
-from vigateway.platforms.base import FrameSender
+from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase, StopReason
 
 from .harness import drive, running

@@ -17,7 +17,7 @@ from vigateway.messages import (
     RawControlCommand,
     VehicleControlCommand,
 )
-from vigateway.platforms.base import FrameSender
+from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase
 
 from .harness import drive, running

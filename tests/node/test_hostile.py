@@ -15,12 +15,12 @@ import can
 import msgspec
 import pytest
 
-from vigateway.bus import ManagedBus
+from vigateway.bus import BusSettings
 from vigateway.config import Config, parse_config
 from vigateway.errors import BusError, LinkError
 from vigateway.node.gateway import Gateway
 from vigateway.node.local import local_system
-from vigateway.platforms.factory import build_platform
+from vigateway.node.system import open_system
 from vigateway.safety.supervisor import Phase, StopReason
 
 from .harness import BASE, Rig, drive, running
@@ -200,32 +200,27 @@ async def test_a_second_gateway_on_a_taken_port_sends_nothing() -> None:
         listener_bus = can.Bus(interface="virtual", channel=channel)
         count = _Count()
         notifier = can.Notifier(listener_bus, [count])
-        bus = ManagedBus(lambda: can.Bus(interface="virtual", channel=channel))
         try:
-            second = Gateway(config, bus, build_platform(config, bus))
             with pytest.raises(LinkError, match="cannot listen on udp"):
-                await second.run(asyncio.Event())
+                async with open_system(config, bus=BusSettings(channel=channel)):
+                    pass
             await asyncio.sleep(0.2)
             assert count.frames == 0
         finally:
             notifier.stop()
             listener_bus.shutdown()
-            bus.shutdown()
 
 
 async def test_a_gateway_refuses_to_start_beside_another_sender_of_its_ids() -> None:
     async with running() as rig:  # the first gateway sends its command ids on the channel
         await rig.stream(0.3)
         config = _config()
-        bus = ManagedBus(lambda: can.Bus(interface="virtual", channel=rig.channel))
-        try:
-            second = Gateway(config, bus, build_platform(config, bus))
+        async with open_system(config, bus=BusSettings(channel=rig.channel)) as system:
             with pytest.raises(BusError, match="already on the bus"):
-                await second.run(asyncio.Event())
+                await system.task
+            second = system.gateway
             assert not second._tx_started
             assert second.counts["tx_ok"] == 0
-        finally:
-            bus.shutdown()
         # The first gateway was not disturbed: it never saw a second sender of its ids.
         assert rig.gateway.supervisor.reason is None
         assert rig.gateway.platform.counters.get("foreign_tx_id", 0) == 0

@@ -17,7 +17,7 @@ from vigateway.messages import Gear
 from .harness import BASE
 from .monitor import RaptorMonitor, SafetyMonitor
 
-DBC = ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"
+DBC = ROOT / "dbc" / "vigateway_dbw.dbc"
 DB = cantools.database.load_file(str(DBC))
 
 

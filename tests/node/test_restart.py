@@ -40,8 +40,7 @@ class _Started:
         self.client: GatewayClient | None = None
 
     async def connect(self) -> GatewayClient:
-        while self.gateway.link.udp_address is None:
-            await asyncio.sleep(0.01)
+        await self.gateway.listening.wait()
         self.client = await GatewayClient.connect(*self.gateway.link.udp_address)
         return self.client
 

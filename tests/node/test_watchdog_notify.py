@@ -14,7 +14,7 @@ import pytest
 
 from tests.node.harness import running
 from vigateway.node.sdnotify import SdNotify
-from vigateway.platforms.base import FrameSender
+from vigateway.platforms.interface import FrameSender
 
 
 class _Gate:

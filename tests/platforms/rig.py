@@ -14,9 +14,9 @@ import can
 
 from vigateway.bus import ManagedBus
 from vigateway.messages import ControlCommand, ControlKind, VehicleStateCommand
-from vigateway.platforms.base import get_platform
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.mapping import DecodedFrame
+from vigateway.platforms.registry import get_platform
 from vigateway.sim.ecu import Faults, SimEcu
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -23,7 +23,8 @@ from vigateway.messages import (
     VehicleStateCommand,
     Wiper,
 )
-from vigateway.platforms.base import PlatformStatus, available_platforms
+from vigateway.platforms.interface import PlatformStatus
+from vigateway.platforms.registry import available_platforms
 from vigateway.safety import DbwState
 
 from .rig import MS, PLATFORM_FILES, Rig

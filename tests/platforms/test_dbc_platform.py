@@ -17,9 +17,9 @@ from vigateway.messages import (
     VehicleControlCommand,
     VehicleStateCommand,
 )
-from vigateway.platforms.base import PlatformStatus
 from vigateway.platforms.builtin import RaptorPlatform, ReferencePlatform
 from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.interface import PlatformStatus
 from vigateway.platforms.mapping import load_mapping
 from vigateway.safety import DbwState
 
@@ -137,7 +137,7 @@ def test_a_mapping_that_lacks_a_declared_feature_is_refused(tmp_path: Path) -> N
     text = REFERENCE.read_text().replace('signals.HornCmd = "horn"\n', "")
     text = text.replace(
         'dbc = "../../dbc/vigateway_dbw.dbc"',
-        f'dbc = "{(ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc").as_posix()}"',
+        f'dbc = "{(ROOT / "dbc" / "vigateway_dbw.dbc").as_posix()}"',
     )
     path = tmp_path / "nohorn.toml"
     path.write_text(text)

@@ -10,15 +10,15 @@ import pytest
 
 from vigateway.bus import ManagedBus
 from vigateway.errors import ConfigError
-from vigateway.platforms.base import PlatformStatus
 from vigateway.platforms.dbc import GenericDbcPlatform
+from vigateway.platforms.interface import PlatformStatus
 from vigateway.platforms.mapping import load_mapping
 
 from .rig import ROOT
 
 MS = 1_000_000
 
-DBC = (ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc").as_posix()
+DBC = (ROOT / "dbc" / "vigateway_dbw.dbc").as_posix()
 
 GOOD = f'''
 [platform]

@@ -35,7 +35,7 @@ def test_ids_cycles_and_ranges() -> None:
     }
     assert {n: (c.frame_id, c.cycle_ms) for n, c in CODECS.items()} == expected
     assert all(not c.is_extended and c.length == 8 for c in CODECS.values())
-    db = cantools.database.load_file(str(ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"))
+    db = cantools.database.load_file(str(ROOT / "dbc" / "vigateway_dbw.dbc"))
     control = db.get_message_by_name("VGW_ControlCmd")
     accel = control.get_signal_by_name("AccelCmd")
     assert (accel.minimum, accel.maximum, accel.scale) == (-10, 10, 0.001)
@@ -155,7 +155,7 @@ def test_non_finite_values_are_never_encoded() -> None:
 
 
 def test_checksum_mask_matches_cantools() -> None:
-    db = cantools.database.load_file(str(ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"))
+    db = cantools.database.load_file(str(ROOT / "dbc" / "vigateway_dbw.dbc"))
     message = db.get_message_by_name("VEH_Odometry")
     zero = {s.name: 0 for s in message.signals}
     only_checksum = message.encode({**zero, "Checksum": 255}, scaling=False)

@@ -11,13 +11,9 @@ import pytest
 
 from vigateway.errors import ConfigError
 from vigateway.messages import ViFeature
-from vigateway.platforms.base import (
-    PlatformInterface,
-    available_platforms,
-    get_platform,
-    register_platform,
-)
 from vigateway.platforms.builtin import RaptorPlatform, ReferencePlatform
+from vigateway.platforms.interface import PlatformInterface
+from vigateway.platforms.registry import available_platforms, get_platform, register_platform
 
 
 def test_builtins_by_name() -> None:

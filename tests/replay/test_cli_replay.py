@@ -18,7 +18,7 @@ from vigateway.cli import main
 from .logs import vehicle_log
 
 ROOT = Path(__file__).resolve().parents[2]
-DBC = ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"
+DBC = ROOT / "dbc" / "vigateway_dbw.dbc"
 DB = cantools.database.load_file(str(DBC))
 REALDATA = ROOT.parent / "shared" / "realdata"
 
@@ -149,7 +149,7 @@ def test_empty_truncated_gzipped_and_foreign_files(
     assert main(["replay", "decode", str(tmp_path / "missing.log"), "--dbc", str(DBC)]) == 2
     assert "no such file" in capsys.readouterr().err
     assert main(["replay", "decode", str(empty), "--dbc", str(tmp_path / "no.dbc")]) == 2
-    assert "no.dbc: cannot load" in capsys.readouterr().err
+    assert "no.dbc: DBC not found" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name", ["logfile.asc", "test_CanMessage.blf", "test_CanMessage.trc"])
@@ -216,7 +216,7 @@ def test_play_onto_a_bus_in_order_and_looped(
 
 
 def test_play_schedule_is_absolute_not_a_sleep_per_frame() -> None:
-    from vigateway.cli.replay_more import play  # noqa: PLC0415
+    from vigateway.replay.player import play  # noqa: PLC0415
 
     now = [0.0]
     sent: list[float] = []

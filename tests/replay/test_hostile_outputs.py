@@ -22,7 +22,7 @@ from vigateway.cli import main
 
 from .logs import vehicle_log
 
-DBC = ROOT / "vigateway" / "dbc" / "vigateway_dbw.dbc"
+DBC = ROOT / "dbc" / "vigateway_dbw.dbc"
 
 
 @pytest.mark.parametrize("command", ["decode", "vi"])

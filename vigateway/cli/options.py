@@ -28,3 +28,9 @@ def positive_number(text: str) -> float:
         msg = f"not a number > 0: {text!r}"
         raise argparse.ArgumentTypeError(msg)
     return value
+
+
+def add_log_options(parser: argparse.ArgumentParser) -> None:
+    """The options of every ``replay`` subcommand that reads logs."""
+    parser.add_argument("--strict", action="store_true", help="a malformed line is an error")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")

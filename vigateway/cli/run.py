@@ -8,22 +8,17 @@ import contextlib
 import dataclasses
 import signal
 
-import can
 import msgspec
 
 from vigateway import log
-from vigateway.bus import BusSettings, ManagedBus, open_bus
+from vigateway.bus import BusSettings
 from vigateway.cli.options import port_number
 from vigateway.config import Config, load_config
-from vigateway.errors import ConfigError
 from vigateway.files import check_output_path
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
-from vigateway.platforms.base import FrameSender
-from vigateway.platforms.dbc import DbcPlatform
-from vigateway.platforms.factory import build_platform
-from vigateway.sim.ecu import SimEcu, serve
+from vigateway.node.system import open_system
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,43 +58,31 @@ async def run_gateway(
     record: str | None = None,
     shutdown: asyncio.Event | None = None,
 ) -> Gateway:
-    """Run the gateway until ``shutdown``.
+    """Run the gateway until ``shutdown`` (or SIGINT/SIGTERM); raise its error if it failed.
 
-    Opens the bus, builds the platform and the gateway, and the simulated vehicle when the
-    config asks for it.
+    With the simulated vehicle when the config asks for it.
     """
-    b = config.bus
-    bus = ManagedBus.open(settings, retries=b.send_retries, retry_ms=b.send_retry_ms)
     recorder = Recorder(record, settings.channel) if record else None
-    sim_bus: can.BusABC | None = None
+    stop = shutdown or asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
     try:
-        send: FrameSender = bus
-        if recorder is not None:
-            send = recorder.sender(send)
-        platform = build_platform(config, send, dbc)
-        gateway = Gateway(config, bus, platform, notify=SdNotify(), recorder=recorder)
-        stop = shutdown or asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            with contextlib.suppress(NotImplementedError, RuntimeError):
-                loop.add_signal_handler(sig, stop.set)
-        async with asyncio.TaskGroup() as tg:
-            sim_stop = asyncio.Event()
-            if config.sim.enabled:
-                if settings.interface != "virtual" or not isinstance(platform, DbcPlatform):
-                    msg = "the in-process simulated vehicle needs the virtual bus and a mapping"
-                    raise ConfigError(msg, path=str(config.path), key="sim.enabled")
-                sim_bus = open_bus(settings)
-                tg.create_task(serve(sim_bus, SimEcu(platform.mapping), sim_stop), name="sim")
-            await gateway.run(stop)
-            sim_stop.set()
-        return gateway
+        async with open_system(
+            config,
+            bus=settings,
+            dbc=dbc,
+            sim=config.sim.enabled,
+            recorder=recorder,
+            notify=SdNotify(),
+            shutdown=stop,
+        ) as system:
+            await system.task
+        return system.gateway
     finally:
-        if sim_bus is not None:
-            sim_bus.shutdown()
         if recorder is not None:
             recorder.stop()
-        bus.shutdown()
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -53,7 +53,7 @@ from vigateway.messages import (
 )
 from vigateway.node.bushealth import BusHealth, BusHealthConfig
 from vigateway.node.sdnotify import SdNotify
-from vigateway.platforms.base import PlatformInterface, PlatformStatus
+from vigateway.platforms.interface import PlatformInterface, PlatformStatus
 from vigateway.safety import SafetyStateMachine, StopConfig
 from vigateway.safety.intake import (
     Intake,
@@ -123,6 +123,8 @@ class Gateway:
         )
         self.queue: asyncio.Queue[Received | None] = asyncio.Queue(config.link.queue_size)
         self.link = LinkServer(config.link, self.queue)
+        self.listening = asyncio.Event()
+        """Set once the link's sockets are open (``link.udp_address`` is known)."""
         if config.link.key_file is not None:
             self.link.verifier = Verifier(
                 load_key(config.link.key_file), config.link.auth_max_age_ms
@@ -165,6 +167,7 @@ class Gateway:
         """
         try:
             await self.link.start()
+            self.listening.set()
             host, port = self.link.udp_address or ("", 0)
             self.log.info("link_listening", udp=f"{host}:{port}", unix=self.config.link.unix_path)
             await self._listen_first()

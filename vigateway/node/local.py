@@ -16,19 +16,18 @@ from dataclasses import dataclass
 import can
 import msgspec
 
-from vigateway.bus import ManagedBus
+from vigateway.bus import BusSettings
 from vigateway.config import Config
 from vigateway.link.client import GatewayClient
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
-from vigateway.platforms.base import FrameSender
-from vigateway.platforms.dbc import DbcPlatform
-from vigateway.platforms.factory import build_platform
-from vigateway.sim.ecu import SimEcu, serve
+from vigateway.node.system import open_system
+from vigateway.platforms.interface import FrameSender
+from vigateway.sim.ecu import SimEcu
 
 
-def _virtual(channel: str) -> can.BusABC:
-    return can.Bus(interface="virtual", channel=channel)
+def _virtual(settings: BusSettings) -> can.BusABC:
+    return can.Bus(interface="virtual", channel=settings.channel)
 
 
 @dataclass
@@ -51,52 +50,33 @@ async def local_system(
     *,
     recorder: Recorder | None = None,
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
-    open_bus: Callable[[str], can.BusABC] = _virtual,
+    open_bus: Callable[[BusSettings], can.BusABC] = _virtual,
 ) -> AsyncIterator[LocalSystem]:
     """Start everything; on exit, stop the gateway in order, then the vehicle.
 
-    ``open_bus`` opens the gateway's bus on a virtual channel (and again when the gateway
+    ``open_bus`` opens the gateway's bus on the virtual channel (and again when the gateway
     reopens it); the vehicle has a plain virtual bus of its own on the channel.
     """
     channel = f"vigateway-{uuid.uuid4().hex[:12]}"
     link = msgspec.structs.replace(config.link, udp_port=0)
     config = dataclasses.replace(config, link=link)
-    b = config.bus
-    bus = ManagedBus(
-        lambda: open_bus(channel), retries=b.send_retries, retry_delay_s=b.send_retry_ms / 1000
-    )
-    vehicle_bus = _virtual(channel)
-    send: FrameSender = bus
-    if recorder is not None:
-        send = recorder.sender(send)
-    if wrap_send is not None:
-        send = wrap_send(send)
-    platform = build_platform(config, send)
-    assert isinstance(platform, DbcPlatform)  # noqa: S101 (the simulated vehicle needs a mapping)
-    gateway = Gateway(config, bus, platform, recorder=recorder)
-    ecu = SimEcu(platform.mapping)
-    shutdown, sim_stop = asyncio.Event(), asyncio.Event()
-    sim = asyncio.create_task(serve(vehicle_bus, ecu, sim_stop), name="sim")
-    task = asyncio.create_task(gateway.run(shutdown), name="gateway")
-    client: GatewayClient | None = None
-    try:
-        while gateway.link.udp_address is None:
-            if task.done():
-                task.result()  # the gateway failed to start: raise its error
-            await asyncio.sleep(0.01)
-        host, port = gateway.link.udp_address
+    settings = BusSettings(interface="virtual", channel=channel)
+    async with open_system(
+        config, bus=settings, sim=True, recorder=recorder, wrap_send=wrap_send, open_bus=open_bus
+    ) as system:
+        gateway, ecu = system.gateway, system.ecu
+        assert ecu is not None  # noqa: S101 (sim=True)
+        host, port = gateway.link.udp_address or ("", 0)
         client = await GatewayClient.connect(host, port)
-        await client.subscribe()
-        while gateway.platform.odometry is None:
-            await asyncio.sleep(0.01)
-        yield LocalSystem(gateway, ecu, client, shutdown, channel, task)
-    finally:
-        shutdown.set()
-        with contextlib.suppress(Exception, asyncio.CancelledError):  # a test cancelled it
-            await asyncio.wait_for(task, 60)
-        if client is not None:
+        try:
+            await client.subscribe()
+            while gateway.platform.odometry is None:
+                if system.task.done():
+                    system.task.result()  # the gateway failed: raise its error
+                await asyncio.sleep(0.01)
+            yield LocalSystem(gateway, ecu, client, system.shutdown, channel, system.task)
+        finally:
+            system.shutdown.set()
+            with contextlib.suppress(Exception, asyncio.CancelledError):  # a test cancelled it
+                await asyncio.wait_for(system.task, 60)
             client.close()
-        sim_stop.set()
-        await sim
-        bus.shutdown()
-        vehicle_bus.shutdown()

@@ -6,7 +6,7 @@ import time
 
 import can
 
-from vigateway.platforms.base import FrameSender
+from vigateway.platforms.interface import FrameSender
 
 
 class Recorder(can.Listener):

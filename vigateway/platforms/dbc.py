@@ -23,6 +23,7 @@ from typing import ClassVar, Self, assert_never
 import can
 
 from vigateway.errors import BusError, ConfigError
+from vigateway.files import package_file
 from vigateway.messages import (
     AckermannControlCommand,
     Blinker,
@@ -39,16 +40,14 @@ from vigateway.messages import (
     VehicleStateReport,
     ViFeature,
 )
-from vigateway.platforms.base import (
+from vigateway.platforms.integrity import CounterCheck, RollingCounter
+from vigateway.platforms.interface import (
     FrameSender,
     PlatformExtras,
     PlatformInterface,
     PlatformStatus,
     Stamped,
-    package_file,
-    register_platform,
 )
-from vigateway.platforms.integrity import CounterCheck, RollingCounter
 from vigateway.platforms.mapping import (
     ENUMS,
     DecodedFrame,
@@ -539,6 +538,7 @@ class DbcPlatform(PlatformInterface):
         return self._faults
 
 
-@register_platform("dbc")
 class GenericDbcPlatform(DbcPlatform):
     """Any vehicle given as a mapping file and its DBC (``mapping`` is required)."""
+
+    name: ClassVar[str] = "dbc"

@@ -8,8 +8,9 @@ import can
 
 from vigateway.config import Config
 from vigateway.errors import BusError, ConfigError
-from vigateway.platforms.base import FrameSender, PlatformInterface, get_platform
+from vigateway.platforms.interface import FrameSender, PlatformInterface
 from vigateway.platforms.mapping import Geometry
+from vigateway.platforms.registry import get_platform
 
 
 def no_bus(frame: can.Message) -> None:
@@ -28,10 +29,9 @@ def build_platform(config: Config, send: FrameSender, dbc: str | None = None) ->
         extra["geometry"] = Geometry(
             wheelbase_m=settings.wheelbase_m, steering_ratio=settings.steering_ratio
         )
-    if config.node.control_command != "ackermann":
-        extra["control_kind"] = config.node.control_command
     platform = cls.create(
         send,
+        control_kind=config.node.control_command,
         mapping=settings.mapping,
         dbc=Path(dbc) if dbc is not None else settings.dbc,
         **extra,

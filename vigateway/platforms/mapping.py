@@ -71,6 +71,7 @@ Everything is checked when the mapping is loaded, against the DBC: a mistake is 
 from __future__ import annotations
 
 import difflib
+import importlib.resources
 import math
 import os
 import re
@@ -86,7 +87,7 @@ from cantools.database.can import Message, Signal
 
 from vigateway import _toml
 from vigateway.errors import ConfigError, DbcError
-from vigateway.files import check_regular
+from vigateway.files import load_dbc
 from vigateway.messages import Blinker, ControlKind, Gear, Headlight, Mode, ReportedMode, Wiper
 from vigateway.platforms.integrity import CHECKSUMS, ChecksumKind
 
@@ -230,12 +231,21 @@ class MessageSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     kept), every signal neutral but the multiplexers (zero), or nothing (silent)."""
 
 
+class DbcResource(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """A DBC installed with a Python package (``importlib.resources``), not a path."""
+
+    resource: str
+    """The file's name in the package."""
+    package: str = "vigateway.dbc"
+
+
 class PlatformSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """The ``[platform]`` table of a mapping."""
 
     name: str
-    dbc: str
-    """Path of the DBC, relative to the mapping file; a config or ``--dbc`` may override it."""
+    dbc: str | DbcResource
+    """Path of the DBC, relative to the mapping file, or a package's file
+    (``{ resource = "vigateway_dbw.dbc" }``); a config or ``--dbc`` may override it."""
     wheelbase_m: _Positive = 2.7
     steering_ratio: _Positive = 1.0
     dbw_debounce: Annotated[int, msgspec.Meta(ge=0)] = 3
@@ -831,21 +841,19 @@ class _Loader:
         return Conversion(factor=factor, offset=spec.offset)
 
 
-def load_dbc(path: Path) -> cantools.database.can.Database:
-    """Load a DBC strictly; any problem is a DbcError naming the file."""
-    check_regular(path)
+def _dbc_path(mapping: Path, dbc: str | DbcResource) -> Path:
+    """Where the DBC a mapping names is: beside the mapping, or in its package."""
+    if isinstance(dbc, str):
+        return Path(os.path.normpath(mapping.parent / dbc))
     try:
-        db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
-    except FileNotFoundError as err:
-        msg = f"{path}: DBC not found (set [platform] dbc in the config, or give --dbc)"
-        raise DbcError(msg) from err
-    except Exception as err:  # cantools raises many kinds for a bad file
-        msg = f"{path}: not a valid DBC: {err}"
-        raise DbcError(msg) from err
-    if not isinstance(db, cantools.database.can.Database):  # pragma: no cover - dbc format
-        msg = f"{path}: not a CAN database"
-        raise DbcError(msg)
-    return db
+        ref = importlib.resources.files(dbc.package) / dbc.resource
+    except ModuleNotFoundError as err:
+        msg = f"no package {dbc.package!r} for the DBC resource {dbc.resource!r}"
+        raise ConfigError(msg, path=str(mapping), key="platform.dbc.package") from err
+    if not isinstance(ref, Path):  # pragma: no cover - an installed package is on a file system
+        msg = f"{dbc.package}/{dbc.resource}: the package is not on a file system"
+        raise ConfigError(msg, path=str(mapping), key="platform.dbc")
+    return ref
 
 
 def load_mapping(
@@ -868,13 +876,12 @@ def load_mapping(
         spec = msgspec.structs.replace(
             spec, platform=msgspec.structs.replace(spec.platform, **changes)
         )
-    dbc_path = (
-        Path(dbc) if dbc is not None else Path(os.path.normpath(path.parent / spec.platform.dbc))
-    )
+    dbc_path = Path(dbc) if dbc is not None else _dbc_path(path, spec.platform.dbc)
     try:
-        db = load_dbc(dbc_path)
+        db = load_dbc(dbc_path, strict=True)
     except DbcError as err:
-        raise ConfigError(str(err), path=str(path), key="platform.dbc") from err
+        hint = "" if dbc_path.exists() else " (set [platform] dbc in the config, or give --dbc)"
+        raise ConfigError(f"{err}{hint}", path=str(path), key="platform.dbc") from err
     loader = _Loader(path, dbc_path.name)
     loader.unique(spec)
     tx = tuple(

@@ -7,29 +7,23 @@ monotonic receive time of each frame and sends at its own cycle; frames go out t
 ``send`` callable it was built with (see :mod:`vigateway.bus`), which raises
 :class:`~vigateway.errors.BusError` on failure.
 
-Platforms are found by name in a registry. A third-party package adds one without vigateway
-importing it by declaring an entry point in the group ``vigateway.platforms``::
-
-    [project.entry-points."vigateway.platforms"]
-    mycar = "mycar_vigateway:MyCarPlatform"
+Platforms are found by name in :mod:`vigateway.platforms.registry`.
 """
 
 from __future__ import annotations
 
-import difflib
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
-from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, ClassVar, Generic, TypeVar
 
 import can
 
-from vigateway.errors import ConfigError
 from vigateway.messages import (
     ControlCommand,
+    ControlKind,
     Mode,
     VehicleOdometry,
     VehicleStateCommand,
@@ -42,7 +36,6 @@ T = TypeVar("T")
 FrameSender = Callable[[can.Message], None]
 """Sends one frame; raises :class:`~vigateway.errors.BusError` when the bus refuses it."""
 
-ENTRY_POINT_GROUP = "vigateway.platforms"
 DEFAULT_WHEELBASE_M = 2.7
 
 
@@ -113,13 +106,16 @@ class PlatformInterface(ABC):
         mapping: Path | None = None,
         dbc: Path | None = None,
         geometry: Any = None,  # noqa: ANN401 (a mapping's Geometry, for platforms with files)
+        control_kind: ControlKind = "ackermann",
     ) -> PlatformInterface:
         """Build the platform around ``send``.
 
         ``mapping``, ``dbc`` and ``geometry`` (the config's wheelbase and steering ratio) are for
-        platforms described by files; the default ignores them and calls ``cls(send)``.
+        platforms described by files, ``control_kind`` is the gateway's control command kind
+        (a platform may send each kind its own way); the default ignores them and calls
+        ``cls(send)``.
         """
-        del mapping, dbc, geometry
+        del mapping, dbc, geometry, control_kind
         return cls(send)  # type: ignore[call-arg]
 
     def features(self) -> frozenset[ViFeature]:
@@ -178,62 +174,3 @@ class PlatformInterface(ABC):
         critical (the safe stop, and control back only after an engage). None by default.
         """
         return ()
-
-
-_REGISTRY: dict[str, type[PlatformInterface]] = {}
-
-
-def register_platform(name: str) -> Callable[[type[PlatformInterface]], type[PlatformInterface]]:
-    """Class decorator: make a platform class available by ``name``."""
-
-    def decorate(cls: type[PlatformInterface]) -> type[PlatformInterface]:
-        if name in _REGISTRY and _REGISTRY[name] is not cls:
-            msg = f"platform {name!r} is already registered by {_REGISTRY[name].__qualname__}"
-            raise ValueError(msg)
-        cls.name = name
-        _REGISTRY[name] = cls
-        return cls
-
-    return decorate
-
-
-def _builtin() -> None:
-    # The built-in platforms register themselves when their module is imported; importing it
-    # here, on first lookup, keeps ``import vigateway`` free of platform modules.
-    import vigateway.platforms.builtin  # noqa: F401, PLC0415
-
-
-def available_platforms() -> list[str]:
-    """Names of the built-in, registered and entry-point platforms."""
-    _builtin()
-    names = set(_REGISTRY)
-    names.update(ep.name for ep in entry_points(group=ENTRY_POINT_GROUP))
-    return sorted(names)
-
-
-def get_platform(name: str) -> type[PlatformInterface]:
-    """Return the platform class called ``name``, loading its entry point if needed."""
-    _builtin()
-    if name in _REGISTRY:
-        return _REGISTRY[name]
-    for ep in entry_points(group=ENTRY_POINT_GROUP, name=name):
-        try:
-            cls = ep.load()
-        except Exception as err:  # a third-party import can fail in any way
-            msg = f"platform {name!r} (entry point {ep.value}) failed to load: {err}"
-            raise ConfigError(msg) from err
-        if not (isinstance(cls, type) and issubclass(cls, PlatformInterface)):
-            msg = f"entry point {ep.value} for platform {name!r} is not a PlatformInterface"
-            raise ConfigError(msg)
-        _REGISTRY[name] = cls
-        cls.name = name
-        return cls
-    hint = difflib.get_close_matches(name, available_platforms(), n=1)
-    suffix = f" (did you mean {hint[0]!r}?)" if hint else ""
-    msg = f"unknown platform {name!r}{suffix}; known: {', '.join(available_platforms())}"
-    raise ConfigError(msg)
-
-
-def package_file(relative: str) -> Path:
-    """A file installed with the package (``dbc/``, ``platforms/mappings/``)."""
-    return Path(__file__).resolve().parents[1] / relative

@@ -1,0 +1,24 @@
+"""``vigateway replay``: decode a log, play it onto a bus, run a mapping or the gateway against it.
+
+- ``decode``: every frame the DBC knows, exactly as cantools decodes it, to JSONL, CSV or Parquet;
+- ``vi``: the frames through a platform mapping: the vehicle-interface timeline (odometry, state
+  reports, extras) and the reports-side findings of the safety core;
+- ``play``: onto a bus at the recorded timing, on absolute deadlines (like canplayer);
+- ``gateway``: the vehicle side of the log on a virtual bus while the gateway runs against it.
+
+Numpy, pyarrow and tqdm load only here.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from vigateway.cli.replay import decode, gateway, play, vi
+
+
+def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``replay`` and its subcommands (one module each)."""
+    parser = subparsers.add_parser("replay", help="decode, play or test against CAN logs")
+    sub = parser.add_subparsers(dest="replay_command", required=True, metavar="SUBCOMMAND")
+    for command in (decode, play, vi, gateway):
+        command.add_parser(sub)

@@ -1,0 +1,76 @@
+"""``vigateway replay decode``: every frame the DBC knows, exactly as cantools decodes it."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import IO, TYPE_CHECKING
+
+from vigateway.cli.options import add_log_options
+from vigateway.files import load_dbc
+from vigateway.replay.decode import check_names, decode_logs
+from vigateway.replay.logs import Frames, check_not_an_input
+
+if TYPE_CHECKING:
+    from vigateway.replay.output import Format
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``replay decode``."""
+    decode = sub.add_parser("decode", help="decode a log with a DBC (exactly as cantools)")
+    decode.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
+    decode.add_argument("--dbc", required=True, metavar="DBC")
+    decode.add_argument("--out", metavar="OUT", help="a file (jsonl) or a directory (csv, parquet)")
+    decode.add_argument("--format", choices=("jsonl", "csv", "parquet"), default=None,
+                        help="default: parquet if OUT is a directory, else jsonl")  # fmt: skip
+    decode.add_argument("--messages", nargs="+", metavar="NAME", help="only these messages")
+    decode.add_argument("--signals", nargs="+", metavar="NAME", help="only these signals")
+    add_log_options(decode)
+    decode.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    db = load_dbc(args.dbc, strict=False)
+    messages = check_names("message", args.messages, [m.name for m in db.messages])
+    signals = check_names(
+        "signal", args.signals, sorted({s.name for m in db.messages for s in m.signals})
+    )
+    out = Path(args.out) if args.out else None
+    check_not_an_input(out, args.logs)
+    kind: Format = args.format or (
+        "parquet" if out is not None and (out.is_dir() or not out.suffix) else "jsonl"
+    )
+    frames = Frames(args.logs, strict=args.strict, progress=not args.no_progress)
+    result = decode_logs(frames, db, kind, out, messages=messages, signals=signals)
+    summary(result.counts, frames.bad, result.per_message, result.seconds, print_to=sys.stderr)
+    return 0
+
+
+def summary(
+    counts: Counter[str],
+    bad: int,
+    per_message: Counter[str],
+    seconds: float,
+    *,
+    print_to: IO[str],
+) -> None:
+    """The decode's summary: counts, rate, the busiest messages, what was refused."""
+    frames, decoded = counts["frames"], counts["decoded"]
+    rate = frames / seconds if seconds > 0 else 0.0
+    errors = sum(n for k, n in counts.items() if k.startswith(("short_", "refused_", "bad_")))
+    print(
+        f"{frames} frames, {decoded} decoded, {bad} malformed lines skipped,"
+        f" {counts['unknown_id']} of unknown ids, {errors} not decodable"
+        f" (short, or refused by cantools), {counts['error_frame']} error frames,"
+        f" {counts['remote']} remote; {seconds:.2f} s ({rate:,.0f} frames/s)",
+        file=print_to,
+    )
+    for name, n in per_message.most_common(10):
+        print(f"  {name}: {n}", file=print_to)
+    if len(per_message) > 10:
+        print(f"  ... and {len(per_message) - 10} more messages", file=print_to)
+    for key, n in sorted(counts.items()):
+        if key.startswith(("short_", "refused_", "bad_")):
+            print(f"  {key}: {n}", file=print_to)

@@ -1,0 +1,58 @@
+"""``vigateway replay play``: a log onto a bus at its recorded timing (like canplayer)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterator
+
+import can
+
+from vigateway.bus import BusSettings, open_bus
+from vigateway.cli.options import add_log_options
+from vigateway.errors import BusError
+from vigateway.replay.logs import Frames
+from vigateway.replay.player import frames_of, play
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``replay play``."""
+    play = sub.add_parser("play", help="play a log onto a bus at its recorded timing")
+    play.add_argument("logs", nargs="+", metavar="LOG")
+    play.add_argument("-i", "--interface", default="socketcan", help="python-can interface")
+    play.add_argument("-c", "--channel", default="vcan0", help="bus channel (default vcan0)")
+    play.add_argument("--speed", type=float, default=1.0, help="faster (2) or slower (0.5)")
+    play.add_argument("--loop", type=int, default=1, metavar="N", help="play N times (0: forever)")
+    play.add_argument("--skip", type=float, default=0.0, metavar="S", help="skip the first S s")
+    play.add_argument("--start", type=float, metavar="T", help="from log time T")
+    play.add_argument("--stop", type=float, metavar="T", help="until log time T")
+    add_log_options(play)
+    play.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    bus = open_bus(BusSettings(interface=args.interface, channel=args.channel))
+    try:
+
+        def send(message: can.Message) -> None:
+            try:
+                bus.send(message, timeout=0.1)
+            except (can.CanError, OSError) as err:
+                raise BusError(f"send of 0x{message.arbitration_id:X} failed: {err}") from err
+
+        def frames() -> Iterator[tuple[float, can.Message | None]]:
+            return frames_of(iter(Frames(args.logs, strict=args.strict, progress=False)))
+
+        stats = play(
+            frames,
+            send,
+            speed=args.speed,
+            loops=args.loop,
+            skip_s=args.skip,
+            start=args.start,
+            stop=args.stop,
+        )
+    finally:
+        bus.shutdown()
+    print(stats.line(), file=sys.stderr)
+    return 0

@@ -1,0 +1,117 @@
+"""The one way to build the gateway: bus, platform, gateway and, if asked, the simulated vehicle.
+
+``vigateway run``, ``demo`` and ``replay gateway``, the benchmarks and the test harness all go
+through :func:`open_system`, so the bus is opened with the config's send retries everywhere and
+the link is known to listen (an event, not a poll) before the caller talks to it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass
+
+import can
+
+from vigateway import bus as buses
+from vigateway.bus import BusSettings, ManagedBus
+from vigateway.config import Config
+from vigateway.errors import ConfigError
+from vigateway.node.gateway import Gateway
+from vigateway.node.record import Recorder
+from vigateway.node.sdnotify import SdNotify
+from vigateway.platforms.dbc import DbcPlatform
+from vigateway.platforms.factory import build_platform
+from vigateway.platforms.interface import FrameSender
+from vigateway.sim.ecu import SimEcu, serve
+
+
+@dataclass
+class System:
+    """A gateway running on its bus (and the simulated vehicle, when there is one)."""
+
+    gateway: Gateway
+    bus: ManagedBus
+    settings: BusSettings
+    """The bus the gateway is on (another bus opened with them is another node)."""
+    shutdown: asyncio.Event
+    """Set it for the orderly stop."""
+    task: asyncio.Task[None]
+    """The gateway's run: it ends after the orderly stop, or with the gateway's error."""
+    ecu: SimEcu | None = None
+
+
+def config_bus(config: Config) -> BusSettings:
+    """The bus a config names."""
+    b = config.bus
+    return BusSettings(interface=b.interface, channel=b.channel, bitrate=b.bitrate, fd=b.fd)
+
+
+@contextlib.asynccontextmanager
+async def open_system(  # noqa: PLR0913 (the parts a caller may bring)
+    config: Config,
+    *,
+    bus: BusSettings | None = None,
+    dbc: str | None = None,
+    sim: bool = False,
+    recorder: Recorder | None = None,
+    notify: SdNotify | None = None,
+    wrap_send: Callable[[FrameSender], FrameSender] | None = None,
+    open_bus: Callable[[BusSettings], can.BusABC] = buses.open_bus,
+    shutdown: asyncio.Event | None = None,
+) -> AsyncIterator[System]:
+    """Start the gateway (and the vehicle with ``sim``); yield once its link listens.
+
+    ``bus`` overrides the config's bus, ``dbc`` the mapping's DBC; ``open_bus`` opens the
+    gateway's bus (again when it reopens it: tests hand in a faulty one). A gateway that fails
+    to start raises its error here. On exit the gateway stops in order (``shutdown``), then the
+    vehicle; an error of the gateway's run is the caller's to take from ``task``.
+    """
+    settings = bus or config_bus(config)
+    b = config.bus
+    managed = ManagedBus(
+        lambda: open_bus(settings), retries=b.send_retries, retry_delay_s=b.send_retry_ms / 1000
+    )
+    vehicle_bus: can.BusABC | None = None
+    sim_task: asyncio.Task[None] | None = None
+    sim_stop = asyncio.Event()
+    task: asyncio.Task[None] | None = None
+    stop = shutdown or asyncio.Event()
+    try:
+        send: FrameSender = managed
+        if recorder is not None:
+            send = recorder.sender(send)
+        if wrap_send is not None:
+            send = wrap_send(send)
+        platform = build_platform(config, send, dbc)
+        ecu: SimEcu | None = None
+        if sim:
+            if settings.interface != "virtual" or not isinstance(platform, DbcPlatform):
+                msg = "the in-process simulated vehicle needs the virtual bus and a mapping"
+                where = str(config.path) if config.path else None
+                raise ConfigError(msg, path=where, key="sim.enabled")
+            ecu = SimEcu(platform.mapping)
+            vehicle_bus = buses.open_bus(settings)
+            sim_task = asyncio.create_task(serve(vehicle_bus, ecu, sim_stop), name="sim")
+        gateway = Gateway(config, managed, platform, notify=notify, recorder=recorder)
+        task = asyncio.create_task(gateway.run(stop), name="gateway")
+        listening = asyncio.create_task(gateway.listening.wait())
+        await asyncio.wait({task, listening}, return_when=asyncio.FIRST_COMPLETED)
+        if not listening.done():
+            listening.cancel()
+            task.result()  # the gateway failed to start: its error
+        yield System(gateway, managed, settings, stop, task, ecu)
+    finally:
+        stop.set()
+        if task is not None:
+            with contextlib.suppress(Exception, asyncio.CancelledError):  # the caller's to take
+                await asyncio.wait_for(task, 60)
+        sim_stop.set()
+        try:
+            if sim_task is not None:
+                await sim_task
+        finally:
+            if vehicle_bus is not None:
+                vehicle_bus.shutdown()
+            managed.shutdown()
