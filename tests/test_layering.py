@@ -80,9 +80,9 @@ LAYERS: dict[str, int] = {
     # the pure core, then the messages it speaks
     "safety": 4,
     "messages": 3,
-    # leaves every layer may use: the TOML decoder, safe file reading, python-can's edge,
+    # leaves every layer may use: typed TOML files, safe file reading, python-can's edge,
     # logging set-up, the error tree
-    "_toml": 2,
+    "typed_files": 2,
     "files": 1,
     "bus": 1,
     "log": 1,

@@ -43,7 +43,6 @@ class BusSettings:
     channel: str = "vigateway"
     bitrate: int | None = None
     fd: bool = False
-    receive_own_messages: bool = False
 
 
 def open_bus(settings: BusSettings) -> can.BusABC:
@@ -51,8 +50,6 @@ def open_bus(settings: BusSettings) -> can.BusABC:
     kwargs: dict[str, int | bool] = {"fd": settings.fd}
     if settings.bitrate is not None:
         kwargs["bitrate"] = settings.bitrate
-    if settings.receive_own_messages:
-        kwargs["receive_own_messages"] = True
     try:
         return can.Bus(settings.channel, settings.interface, **kwargs)  # type: ignore[arg-type]
     except (can.CanError, OSError, ValueError, ImportError) as err:

@@ -21,7 +21,7 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from vigateway import _toml
+from vigateway import typed_files
 from vigateway.errors import ConfigError
 from vigateway.files import read_small_file
 from vigateway.messages import ControlKind, ViFeature
@@ -75,6 +75,11 @@ class PlatformSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, k
     """Steering-wheel angle per tire angle (default: the mapping's)."""
 
 
+def _range(lo: float, hi: float) -> msgspec.Meta:
+    """A number's bounds, inclusive."""
+    return msgspec.Meta(ge=lo, le=hi)
+
+
 class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """``[bus]``: the python-can bus to open."""
 
@@ -95,10 +100,6 @@ class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     """Error-passive for longer than this: critical (bus-off is at once)."""
     error_frames_per_s: Annotated[int, _range(1, 100_000)] = 100
     """More error frames than this within a second: critical."""
-
-
-def _range(lo: float, hi: float) -> msgspec.Meta:
-    return msgspec.Meta(ge=lo, le=hi)
 
 
 class NodeSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -280,7 +281,7 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
 
     ``path`` names it in errors; ``base`` is the folder its relative file names start from.
     """
-    raw = _toml.decode(text, _File, path)
+    raw = typed_files.decode(text, _File, path)
     platform = PlatformSettings(
         raw.platform.name,
         _resolve(base, raw.platform.mapping),

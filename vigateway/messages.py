@@ -16,6 +16,9 @@ from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
 from typing import Literal
 
+NS_PER_MS = 1_000_000
+"""Nanoseconds per millisecond: stamps are ns, settings ms."""
+
 ControlKind = Literal["ackermann", "basic", "raw", "high_level"]
 """The control command kinds (basic = VehicleControlCommand); a gateway accepts one."""
 

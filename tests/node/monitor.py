@@ -25,7 +25,7 @@ import can
 import cantools
 from cantools.database.can import Message
 
-from tests.platforms.test_reference_golden import crc8_j1850_bitwise
+from tests.platforms.crc import crc8_j1850_bitwise
 from vigateway.config import Config
 from vigateway.messages import Gear, Headlight, Wiper
 

@@ -52,8 +52,11 @@ class Rig:
         cls = get_platform(name)
         assert issubclass(cls, DbcPlatform)
         mapping, dbc = PLATFORM_FILES[name]
-        self.platform = cls.from_files(
-            ManagedBus(lambda: self.gateway_bus), mapping, dbc, control_kind=control_kind
+        self.platform = cls.create(
+            ManagedBus(lambda: self.gateway_bus),
+            mapping=mapping,
+            dbc=dbc,
+            control_kind=control_kind,
         )
         self.ecu = SimEcu(self.platform.mapping, faults=faults)
         self.now_ns = 1_000 * MS

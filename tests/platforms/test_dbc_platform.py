@@ -107,7 +107,7 @@ def test_bus_errors_are_a_status() -> None:
     def refuse(frame: can.Message) -> None:
         raise BusError("down")
 
-    platform = ReferencePlatform.from_files(refuse)
+    platform = ReferencePlatform.create(refuse)
     assert platform.send_control_command(VehicleControlCommand()) is PlatformStatus.BUS_ERROR
     assert platform.send_state_command(VehicleStateCommand()) is PlatformStatus.BUS_ERROR
     assert platform.counters["tx_bus_error"] == 2
@@ -115,7 +115,7 @@ def test_bus_errors_are_a_status() -> None:
 
 def test_send_disengaged_drops_engagement_and_sends_every_message() -> None:
     sent: list[can.Message] = []
-    platform = ReferencePlatform.from_files(sent.append)
+    platform = ReferencePlatform.create(sent.append)
     platform.handle_mode_change_request(Mode.AUTONOMOUS)
     platform.send_control_command(VehicleControlCommand())
     platform.send_state_command(VehicleStateCommand())
@@ -127,7 +127,7 @@ def test_send_disengaged_drops_engagement_and_sends_every_message() -> None:
 
 
 def test_mode_change_values() -> None:
-    platform = ReferencePlatform.from_files(lambda frame: None)
+    platform = ReferencePlatform.create(lambda frame: None)
     assert platform.handle_mode_change_request(Mode.NO_COMMAND) is PlatformStatus.OK
     assert platform.handle_mode_change_request(7) is PlatformStatus.INVALID  # type: ignore[arg-type]
     assert platform.dbw_state is DbwState.DISABLED
@@ -150,13 +150,13 @@ def test_a_platform_without_a_mapping_says_so() -> None:
         pass
 
     with pytest.raises(ConfigError, match="needs a mapping file"):
-        Bare.from_files(lambda frame: None)
+        Bare.create(lambda frame: None)
 
 
 def test_raptor_restated() -> None:
     if not RAPTOR_DBC.exists():
         pytest.skip(f"{RAPTOR_DBC} is absent (realdata)")
-    platform = RaptorPlatform.from_files(lambda frame: None, dbc=RAPTOR_DBC)
+    platform = RaptorPlatform.create(lambda frame: None, dbc=RAPTOR_DBC)
     ids = {c.name: (c.frame_id, c.is_extended) for c in platform.mapping.tx}
     assert ids == {
         "AKit_GlobalEnbl": (0x2F01, True),
@@ -185,7 +185,7 @@ def test_a_frame_that_failed_to_go_out_uses_no_counter_value() -> None:
             raise BusError("no buffer space")
         sent.append(frame)
 
-    platform = ReferencePlatform.from_files(send)
+    platform = ReferencePlatform.create(send)
     codec = next(c for c in platform.mapping.tx if c.name == "VGW_ControlCmd")
     platform.send_control_command(VehicleControlCommand())
     fail["next"] = True

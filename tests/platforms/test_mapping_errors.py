@@ -218,7 +218,7 @@ def test_bad_frames_are_rejected_and_counted(tmp_path: Path) -> None:
     channel = f"bad-{uuid.uuid4().hex}"
     bus = can.Bus(interface="virtual", channel=channel)
     try:
-        platform = GenericDbcPlatform.from_files(ManagedBus(lambda: bus), write(tmp_path, GOOD))
+        platform = GenericDbcPlatform.create(ManagedBus(lambda: bus), mapping=write(tmp_path, GOOD))
         codec = platform.mapping.rx[0]
         good = codec.encode({"odometry.velocity_mps": 3.0}, enable=False, counter=0)
         assert (
@@ -261,7 +261,7 @@ def test_our_command_ids_from_another_node_and_reports_too_fast_are_counted(
     channel = f"rate-{uuid.uuid4().hex}"
     bus = can.Bus(interface="virtual", channel=channel)
     try:
-        platform = GenericDbcPlatform.from_files(ManagedBus(lambda: bus), write(tmp_path, GOOD))
+        platform = GenericDbcPlatform.create(ManagedBus(lambda: bus), mapping=write(tmp_path, GOOD))
         ours = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))
         assert platform.update(ours, 0) is PlatformStatus.FOREIGN
         assert platform.counters == {"foreign_tx_id": 1}

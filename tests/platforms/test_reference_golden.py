@@ -5,22 +5,13 @@ from __future__ import annotations
 import cantools
 import pytest
 
+from tests.platforms.crc import crc8_j1850_bitwise
 from vigateway.platforms.mapping import MessageCodec, load_mapping
 
 from .rig import ROOT
 
 MAPPING = load_mapping(ROOT / "vigateway" / "platforms" / "mappings" / "reference.toml")
 CODECS: dict[str, MessageCodec] = {c.name: c for c in MAPPING.tx + MAPPING.rx}
-
-
-def crc8_j1850_bitwise(data: bytes) -> int:
-    """An independent, bit-at-a-time CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xorout 0xFF)."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
 
 
 def test_ids_cycles_and_ranges() -> None:

@@ -43,7 +43,7 @@ from vigateway.safety.intake import (
 )
 from vigateway.safety.state_machine import StateMachineReport
 
-from .test_properties import check_control, controls, states
+from .strategies import check_control, controls, states
 
 MS = 1_000_000
 NOW = 1_000_000 * MS  # a gateway that has run for 1000 s

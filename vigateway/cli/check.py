@@ -6,7 +6,6 @@ import argparse
 import sys
 
 from vigateway.config import load_config
-from vigateway.errors import VigatewayError
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.platforms.mapping import MessageCodec
@@ -40,14 +39,8 @@ def _describe(codec: MessageCodec) -> str:
 
 def _run(args: argparse.Namespace) -> int:
     out = sys.stdout
-    try:
-        config = load_config(args.config)
-        platform = build_platform(config, no_bus, args.dbc)
-    except VigatewayError as err:
-        if args.debug:
-            raise
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    config = load_config(args.config)  # an error is one line, from the command line's main
+    platform = build_platform(config, no_bus, args.dbc)
     out.write(f"config: {args.config}: ok\n")
     out.write(f"platform: {config.platform.name} ({type(platform).__name__})\n")
     out.write(f"control commands: {config.node.control_command}\n")

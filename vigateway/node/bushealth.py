@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections import Counter, deque
 from dataclasses import dataclass
 
-_NS_PER_MS = 1_000_000
+from vigateway.messages import NS_PER_MS
 
 # Error classes (can_id bits) and controller states (data[1]), from linux/can/error.h.
 CLASSES = {
@@ -90,7 +90,7 @@ class BusHealth:
         if self.bus_off:
             return "bus_off"
         since = self.passive_since_ns
-        if since is not None and now_ns - since > self.config.error_passive_limit_ms * _NS_PER_MS:
+        if since is not None and now_ns - since > self.config.error_passive_limit_ms * NS_PER_MS:
             return "error_passive"
         recent = self._recent
         if len(recent) > self.config.error_frames_per_s and now_ns - recent[0] < 1_000_000_000:

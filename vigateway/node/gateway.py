@@ -44,6 +44,7 @@ from vigateway.link import protocol
 from vigateway.link.auth import Verifier, load_key
 from vigateway.link.server import LinkServer, Received
 from vigateway.messages import (
+    NS_PER_MS,
     AckermannControlCommand,
     ControlCommand,
     Mode,
@@ -65,7 +66,6 @@ from vigateway.safety.intake import (
 from vigateway.safety.state_machine import Finding
 from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
 
-_NS_PER_MS = 1_000_000
 _FINE_S = 0.001  # epoll wakes in whole milliseconds
 _FIGURES = 20_000  # latencies and TX lateness kept for the summary and the benchmarks
 _COUNTED = frozenset({RejectCode.OLD_DATA, RejectCode.OUT_OF_ORDER, RejectCode.FUTURE_STAMP})
@@ -361,7 +361,7 @@ class Gateway:
         if self._expiry is not None:
             self._expiry.cancel()
         loop = asyncio.get_running_loop()
-        timeout_ns = self.config.watchdog.command_timeout_ms * _NS_PER_MS
+        timeout_ns = self.config.watchdog.command_timeout_ms * NS_PER_MS
         delay_s = (arrived_ns + timeout_ns - self.clock()) / 1e9 + 0.0005
         self._expiry = loop.call_later(max(0.0, delay_s), self._expired)
 
@@ -443,7 +443,7 @@ class Gateway:
         now_ns = self.clock()
         b = self.config.bus
         if self._reopen_backoff_ns == 0:
-            self._reopen_backoff_ns = round(b.reopen_backoff_ms * _NS_PER_MS)
+            self._reopen_backoff_ns = round(b.reopen_backoff_ms * NS_PER_MS)
             self._reopen_at_ns = now_ns + self._reopen_backoff_ns
             self.log.error("bus_gone", channel=str(self.bus.bus.channel_info), error=self._why())
             return
@@ -454,7 +454,7 @@ class Gateway:
             self.bus.reopen()
         except BusError as err:
             self.counts["bus_reopen_failed"] += 1
-            limit_ns = round(b.reopen_backoff_max_ms * _NS_PER_MS)
+            limit_ns = round(b.reopen_backoff_max_ms * NS_PER_MS)
             self._reopen_backoff_ns = min(2 * self._reopen_backoff_ns, limit_ns)
             self._reopen_at_ns = now_ns + self._reopen_backoff_ns
             self.log.warning(
@@ -578,7 +578,7 @@ class Gateway:
     def _foreign(self, now_ns: int) -> bool:
         """Another node sent one of our command ids within ``foreign_sender_hold_ms``."""
         last = self._foreign_ns
-        hold_ns = self.config.watchdog.foreign_sender_hold_ms * _NS_PER_MS
+        hold_ns = self.config.watchdog.foreign_sender_hold_ms * NS_PER_MS
         return last is not None and now_ns - last <= hold_ns
 
     def on_rx_error(self, exc: Exception) -> None:
@@ -603,7 +603,7 @@ class Gateway:
         if extras is not None and self._seen.get("extras") != extras.received_ns:
             self._seen["extras"] = extras.received_ns
             last = self._seen.get("extras_published", 0)
-            if extras.received_ns - last >= 100 * _NS_PER_MS:  # 10 Hz is plenty
+            if extras.received_ns - last >= 100 * NS_PER_MS:  # 10 Hz is plenty
                 self._seen["extras_published"] = extras.received_ns
                 self.link.publish(
                     {

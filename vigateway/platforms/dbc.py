@@ -25,6 +25,7 @@ import can
 from vigateway.errors import BusError, ConfigError
 from vigateway.files import package_file
 from vigateway.messages import (
+    NS_PER_MS,
     AckermannControlCommand,
     Blinker,
     ControlCommand,
@@ -60,7 +61,6 @@ from vigateway.platforms.mapping import (
 from vigateway.safety import DbwState, DbwStateMachine
 from vigateway.safety.intake import curvature_for_tire_angle, tire_angle_for_curvature
 
-_NS_PER_MS = 1_000_000
 _FEATURE_FIELDS = {
     "gear": ViFeature.GEAR,
     "headlight": ViFeature.HEADLIGHTS,
@@ -134,7 +134,7 @@ class _Rx:
             self.window_start_ns, self.window_frames = now_ns, 1
             return False
         self.window_frames += 1
-        if now_ns - start < 10 * self.codec.cycle_ms * _NS_PER_MS:
+        if now_ns - start < 10 * self.codec.cycle_ms * NS_PER_MS:
             return False
         frames = self.window_frames
         self.window_start_ns, self.window_frames = now_ns, 0
@@ -187,21 +187,8 @@ class DbcPlatform(PlatformInterface):
         cls,
         send: FrameSender,
         *,
-        mapping: Path | None = None,
-        dbc: Path | None = None,
-        geometry: Geometry | None = None,
-        control_kind: ControlKind = "ackermann",
-    ) -> DbcPlatform:
-        """Build from a mapping file (default: the platform's own) and an optional DBC path."""
-        return cls.from_files(send, mapping, dbc, geometry=geometry, control_kind=control_kind)
-
-    @classmethod
-    def from_files(
-        cls,
-        send: FrameSender,
         mapping: str | Path | None = None,
         dbc: str | Path | None = None,
-        *,
         geometry: Geometry | None = None,
         control_kind: ControlKind = "ackermann",
     ) -> Self:
@@ -280,7 +267,7 @@ class DbcPlatform(PlatformInterface):
             after_ms = rx.codec.spec.stale_after_ms or 3 * rx.codec.cycle_ms
             if (
                 rx.last_ok_ns is None
-                or now_ns - rx.last_ok_ns > after_ms * _NS_PER_MS
+                or now_ns - rx.last_ok_ns > after_ms * NS_PER_MS
                 or rx.rejections >= limit
             ):
                 stale.append(rx.codec.name)

@@ -46,7 +46,6 @@ class PlatformStatus(StrEnum):
     NOT_ENGAGED = "not_engaged"
     """Sent, but as disengaged frames (or nothing): the DBW system is not engaged."""
     BUS_ERROR = "bus_error"
-    TIMEOUT = "timeout"
     UNSUPPORTED = "unsupported"
     """This platform has no way to carry that command (or that frame is not ours)."""
     INVALID = "invalid"

@@ -85,7 +85,7 @@ import cantools
 import msgspec
 from cantools.database.can import Message, Signal
 
-from vigateway import _toml
+from vigateway import typed_files
 from vigateway.errors import ConfigError, DbcError
 from vigateway.files import load_dbc
 from vigateway.messages import Blinker, ControlKind, Gear, Headlight, Mode, ReportedMode, Wiper
@@ -163,7 +163,6 @@ _REQUIRED: dict[str, frozenset[int]] = {
     "wiper": frozenset(Wiper) - {Wiper.NO_COMMAND},
     "mode": frozenset(Mode) - {Mode.NO_COMMAND},
 }
-BOOLS = frozenset({"horn", "hand_brake", "state.horn", "state.hand_brake"})
 
 
 # --- the file --------------------------------------------------------------------------------
@@ -870,7 +869,7 @@ def load_mapping(
     gateway's control command kind, which picks the sent messages mapped for it.
     """
     path = Path(path)
-    spec = _toml.read(path, MappingSpec)
+    spec = typed_files.read(path, MappingSpec)
     if geometry is not None:
         changes = {k: v for k, v in msgspec.structs.asdict(geometry).items() if v is not None}
         spec = msgspec.structs.replace(

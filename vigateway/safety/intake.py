@@ -35,6 +35,7 @@ from enum import StrEnum
 from typing import Any
 
 from vigateway.messages import (
+    NS_PER_MS,
     AckermannControlCommand,
     AckermannLateralCommand,
     Blinker,
@@ -59,8 +60,6 @@ from vigateway.safety.state_machine import (
     SafetyViolation,
 )
 from vigateway.safety.stop import StopCommand
-
-_NS_PER_MS = 1_000_000
 
 KINDS: dict[str, type[ControlCommand]] = {
     "ackermann": AckermannControlCommand,
@@ -174,8 +173,8 @@ class Intake:
     def __init__(self, config: IntakeConfig, machine: SafetyStateMachine) -> None:
         self.config = config
         self.machine = machine
-        self._max_age_ns = round(config.max_age_ms * _NS_PER_MS)
-        self._max_future_ns = round(config.max_future_ms * _NS_PER_MS)
+        self._max_age_ns = round(config.max_age_ms * NS_PER_MS)
+        self._max_future_ns = round(config.max_future_ms * NS_PER_MS)
         self._accel_filter = (
             LowPassFilter(config.accel_filter_hz) if config.accel_filter_hz else None
         )

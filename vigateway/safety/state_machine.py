@@ -40,6 +40,7 @@ from enum import IntEnum, StrEnum
 from typing import Generic, Literal, TypeVar, assert_never
 
 from vigateway.messages import (
+    NS_PER_MS,
     AckermannControlCommand,
     AckermannLateralCommand,
     Blinker,
@@ -66,8 +67,6 @@ C = TypeVar(
     RawControlCommand,
     HighLevelControlCommand,
 )
-
-_NS_PER_MS = 1_000_000
 
 
 class StateMachineReport(StrEnum):
@@ -611,7 +610,7 @@ class SafetyStateMachine:
         self._check_requests(report.stamp_ns)
 
     def _check_requests(self, stamp_ns: int) -> None:
-        timeout_ns = self._config.state_transition_timeout_ms * _NS_PER_MS
+        timeout_ns = self._config.state_transition_timeout_ms * NS_PER_MS
         for name, request in list(self._requests.items()):
             reported = getattr(self._state, name)
             if reported == request.value:

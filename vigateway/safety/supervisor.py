@@ -1,15 +1,18 @@
 """The supervisor: when the gateway drives, when it stops the car, and when control comes back.
 
-Phases::
+The phases change on four events, by the table :data:`TRANSITIONS` (``{phase: {event: next}}``;
+a pair it does not hold is refused: :class:`~vigateway.safety.transitions.IllegalTransitionError`)::
 
-    WAITING --first fresh command--> ACTIVE
-    ACTIVE --no command for command_timeout_ms--------------> STOPPING (stale_commands)
-    any    --vehicle reports stale / bus failing------------> STOPPING (critical)
-    any    --another node sends our command ids-------------> STOPPING (critical)
-    any    --the vehicle reports a fault or a driver override--> STOPPING (critical)
-    any    --stop() (shutdown, a violation)-----------------> STOPPING
-    STOPPING --profile reached standstill-------------------> HOLDING (brake hold, hazards)
-    STOPPING/HOLDING --resume rule--------------------------> ACTIVE
+    WAITING  --COMMAND (the first fresh one)--> ACTIVE
+    any      --STOP------------------------------> STOPPING (a stop under way goes on)
+    STOPPING --STANDSTILL (the profile's)-------> HOLDING (brake hold, hazards)
+    STOPPING/HOLDING --RESUME (the resume rule)--> ACTIVE
+
+What fires them is the condition-triggered part, code beside the table in :meth:`Supervisor.tick`:
+no command for ``command_timeout_ms`` while ACTIVE (stop, ``stale_commands``); the vehicle's
+reports stale, the bus failing, another node sending our command ids, the vehicle reporting a
+fault or a driver override (stop, critical, every tick while it lasts); :meth:`Supervisor.stop`
+(shutdown, a violation, a failed task).
 
 Resume rule: the condition that caused the stop is gone (a critical one: reports fresh again, the
 bus sending again, no foreign sender), the stack has sent ``resume_cycles`` commands in a row
@@ -33,10 +36,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+from vigateway.messages import NS_PER_MS
 from vigateway.safety.filters import finite_float
 from vigateway.safety.stop import SmoothStop, StopCommand, StopConfig, StopPhase, plan_smooth_stop
+from vigateway.safety.transitions import next_state
 
-_NS_PER_MS = 1_000_000
 _MAX_PLAN_S = 24 * 3600.0  # a plan longer than a day (an absurd measured speed) counts as a day
 STANDSTILL_MPS = 0.1
 """A measured speed at or below this is standstill: the vehicle may be handed back."""
@@ -49,6 +53,37 @@ class Phase(StrEnum):
     ACTIVE = "active"
     STOPPING = "stopping"
     HOLDING = "holding"
+
+
+class Event(StrEnum):
+    """What moves the supervisor from one phase to another."""
+
+    COMMAND = "command"
+    """A fresh command was accepted."""
+    STOP = "stop"
+    """A stop was asked for, or a condition calls for one."""
+    STANDSTILL = "standstill"
+    """The stop profile reached its hold."""
+    RESUME = "resume"
+    """The resume rule holds: control goes back to the stack."""
+
+
+TRANSITIONS: dict[Phase, dict[Event, Phase]] = {
+    Phase.WAITING: {Event.COMMAND: Phase.ACTIVE, Event.STOP: Phase.STOPPING},
+    Phase.ACTIVE: {Event.COMMAND: Phase.ACTIVE, Event.STOP: Phase.STOPPING},
+    Phase.STOPPING: {
+        Event.COMMAND: Phase.STOPPING,
+        Event.STOP: Phase.STOPPING,
+        Event.STANDSTILL: Phase.HOLDING,
+        Event.RESUME: Phase.ACTIVE,
+    },
+    Phase.HOLDING: {
+        Event.COMMAND: Phase.HOLDING,
+        Event.STOP: Phase.HOLDING,
+        Event.RESUME: Phase.ACTIVE,
+    },
+}
+"""The phase after each event, by phase; an event a phase does not list cannot happen there."""
 
 
 class StopReason(StrEnum):
@@ -117,19 +152,46 @@ class Supervisor:
     def __init__(self, config: SupervisorConfig, start_ns: int) -> None:
         self.config = config
         self._start_ns = start_ns
-        self._timeout_ns = round(config.command_timeout_ms * _NS_PER_MS)
-        self._startup_ns = round(config.startup_timeout_ms * _NS_PER_MS)
-        self._disengage_after_ns = round(config.disengage_after_ms * _NS_PER_MS)
-        self.phase = Phase.WAITING
-        self.reason: StopReason | None = None
-        self.stop_plan: SmoothStop | None = None
+        self._timeout_ns = round(config.command_timeout_ms * NS_PER_MS)
+        self._startup_ns = round(config.startup_timeout_ms * NS_PER_MS)
+        self._disengage_after_ns = round(config.disengage_after_ms * NS_PER_MS)
+        self._phase = Phase.WAITING
+        self._reason: StopReason | None = None
+        self._stop_plan: SmoothStop | None = None
         self._last_command_ns: int | None = None
         self._fresh = 0
         self._engaged_since_stop = False
         self._must_engage = False
         self._reports_seen = False
         self._conditions: set[StopReason] = set()
-        self.transitions = 0
+        self._transitions = 0
+
+    @property
+    def phase(self) -> Phase:
+        """What the gateway is doing."""
+        return self._phase
+
+    @property
+    def reason(self) -> StopReason | None:
+        """Why the car is stopping or held (None while waiting or active)."""
+        return self._reason
+
+    @property
+    def stop_plan(self) -> SmoothStop | None:
+        """The stop under way (set exactly while stopping or holding)."""
+        return self._stop_plan
+
+    @property
+    def transitions(self) -> int:
+        """How many times the phase changed."""
+        return self._transitions
+
+    def _fire(self, event: Event) -> None:
+        """Move by the table; refuse a pair it does not hold."""
+        after = next_state(TRANSITIONS, self._phase, event)
+        if after is not self._phase:
+            self._phase = after
+            self._transitions += 1
 
     @property
     def critical(self) -> frozenset[StopReason]:
@@ -143,12 +205,11 @@ class Supervisor:
             self._fresh + 1 if last is not None and now_ns - last <= self._timeout_ns else 1
         )
         self._last_command_ns = now_ns
-        if self.phase is Phase.WAITING:
-            self._set(Phase.ACTIVE)
+        self._fire(Event.COMMAND)
 
     def engage(self) -> None:
         """The stack asked to engage."""
-        if self.phase in (Phase.STOPPING, Phase.HOLDING):
+        if self._phase in (Phase.STOPPING, Phase.HOLDING):
             self._engaged_since_stop = True
 
     def require_engage(self) -> None:
@@ -158,8 +219,8 @@ class Supervisor:
 
     def stop(self, reason: StopReason, now_ns: int, motion: Motion) -> None:
         """Start a safe stop (a stop already under way goes on, with the newer reason)."""
-        if self.phase not in (Phase.STOPPING, Phase.HOLDING):
-            self.stop_plan = plan_smooth_stop(
+        if self._phase not in (Phase.STOPPING, Phase.HOLDING):
+            self._stop_plan = plan_smooth_stop(
                 self.config.stop,
                 velocity_mps=motion.velocity_mps,
                 accel_mps2=motion.accel_mps2,
@@ -168,9 +229,9 @@ class Supervisor:
             )
             self._engaged_since_stop = False
             self._fresh = 0
-            self._set(Phase.STOPPING)
-        if self.reason not in FINAL:
-            self.reason = reason
+        self._fire(Event.STOP)
+        if self._reason not in FINAL:
+            self._reason = reason
 
     def tick(  # noqa: PLR0913 (the state of things, by keyword)
         self,
@@ -197,21 +258,21 @@ class Supervisor:
             self._conditions.add(StopReason.VEHICLE_FAULT)
         for condition in sorted(self._conditions):
             self.stop(condition, now_ns, motion)
-        if self.phase is Phase.ACTIVE:
+        if self._phase is Phase.ACTIVE:
             assert self._last_command_ns is not None  # noqa: S101 (ACTIVE follows a command)
             if now_ns - self._last_command_ns > self._timeout_ns:
                 self.stop(StopReason.STALE_COMMANDS, now_ns, motion)
-        if self.phase is Phase.STOPPING and self.stop_command(now_ns).phase is StopPhase.HOLDING:
-            self._set(Phase.HOLDING)
-        if self.phase in (Phase.STOPPING, Phase.HOLDING) and self._may_resume(now_ns):
-            self.stop_plan = None
-            self.reason = None
+        if self._phase is Phase.STOPPING and self.stop_command(now_ns).phase is StopPhase.HOLDING:
+            self._fire(Event.STANDSTILL)
+        if self._phase in (Phase.STOPPING, Phase.HOLDING) and self._may_resume(now_ns):
+            self._fire(Event.RESUME)
+            self._stop_plan = None
+            self._reason = None
             self._must_engage = False
-            self._set(Phase.ACTIVE)
-        return self.phase
+        return self._phase
 
     def _may_resume(self, now_ns: int) -> bool:
-        if self.reason in FINAL or self._conditions:
+        if self._reason in FINAL or self._conditions:
             return False
         last = self._last_command_ns
         if last is None or now_ns - last > self._timeout_ns:
@@ -233,7 +294,7 @@ class Supervisor:
 
     def stop_overdue(self, now_ns: int) -> bool:
         """Whether a stop under way has run past its plan plus ``disengage_after_ms``."""
-        plan = self.stop_plan  # set exactly while stopping or holding
+        plan = self._stop_plan  # set exactly while stopping or holding
         if plan is None:
             return False
         planned_ns = round(min(plan.duration_s, _MAX_PLAN_S) * 1e9)  # never NaN: finite inputs
@@ -241,9 +302,5 @@ class Supervisor:
 
     def stop_command(self, now_ns: int) -> StopCommand:
         """The stop profile's command at ``now_ns`` (only while stopping or holding)."""
-        assert self.stop_plan is not None  # noqa: S101 (set by stop())
-        return self.stop_plan.at(now_ns)
-
-    def _set(self, phase: Phase) -> None:
-        self.phase = phase
-        self.transitions += 1
+        assert self._stop_plan is not None  # noqa: S101 (set by stop())
+        return self._stop_plan.at(now_ns)

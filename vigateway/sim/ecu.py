@@ -21,14 +21,13 @@ import can
 
 from vigateway.bus import BusReader
 from vigateway.errors import BusError
-from vigateway.messages import ReportedMode
+from vigateway.messages import NS_PER_MS, ReportedMode
 from vigateway.platforms.integrity import CounterCheck, RollingCounter
 from vigateway.platforms.mapping import DecodedFrame, MessageCodec, VehicleMapping
 from vigateway.safety.intake import tire_angle_for_curvature
 from vigateway.sim.model import VehicleModel, VehicleParams
 
-_NS_PER_MS = 1_000_000
-ENABLE_TIMEOUT_NS = 200 * _NS_PER_MS
+ENABLE_TIMEOUT_NS = 200 * NS_PER_MS
 """The ECU drops out of by-wire when enable requests stop for this long."""
 
 _CONTROL = {
@@ -172,7 +171,7 @@ class SimEcu:
             due = self._next_due.setdefault(codec.name, now_ns)
             if now_ns < due:
                 continue
-            cycle_ns = round(codec.cycle_ms * _NS_PER_MS)
+            cycle_ns = round(codec.cycle_ms * NS_PER_MS)
             self._next_due[codec.name] = (
                 due + cycle_ns if now_ns - due < cycle_ns else now_ns + cycle_ns
             )

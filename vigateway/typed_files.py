@@ -1,4 +1,4 @@
-"""TOML files decoded with msgspec into typed structs; errors name the file and the key.
+"""Typed settings files: TOML decoded with msgspec into structs; errors name the file and key.
 
 Shared by the configuration and the mapping loaders: a validation error becomes a
 :class:`~vigateway.errors.ConfigError` with the key path (``tx[0].signals.AccelCmd``), a

@@ -9,8 +9,8 @@ import can
 import cantools
 import pytest
 
+from tests.platforms.crc import crc8_j1850_bitwise
 from tests.platforms.rig import ROOT
-from tests.platforms.test_reference_golden import crc8_j1850_bitwise
 from vigateway.config import parse_config
 from vigateway.messages import Gear
 
