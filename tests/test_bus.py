@@ -21,7 +21,8 @@ def _managed(faults: BusFaults, retries: int = 2) -> tuple[ManagedBus, can.BusAB
     channel = f"bus-{uuid.uuid4().hex}"
     listener = can.Bus(interface="virtual", channel=channel)
     open_faulty = opener(faults)
-    return ManagedBus(lambda: open_faulty(channel), retries=retries, retry_delay_s=0), listener
+    settings = BusSettings(channel=channel)
+    return ManagedBus(lambda: open_faulty(settings), retries=retries, retry_delay_s=0), listener
 
 
 def test_refusals_are_retried_then_fail() -> None:
@@ -150,7 +151,7 @@ async def test_the_reader_uses_the_loop_where_the_bus_has_a_descriptor() -> None
 async def test_the_reader_thread_reports_a_receive_failure_once() -> None:
     faults = BusFaults()
     channel = f"bus-{uuid.uuid4().hex}"
-    bus = opener(faults)(channel)
+    bus = opener(faults)(BusSettings(channel=channel))
     node = can.Bus(interface="virtual", channel=channel)
     frames: list[can.Message] = []
     errors: list[Exception] = []

@@ -42,12 +42,19 @@ _RUNNING = (Wiper.LOW, Wiper.HIGH)
 _LIT = (Headlight.ON, Headlight.HIGH)
 
 
-class SafetyMonitor(can.Listener):
-    """Watches the reference protocol on a virtual bus channel."""
+class _BusMonitor(can.Listener):
+    """A listener that decodes every frame with a DBC and hands it to the rules.
+
+    Subclasses say which messages are the gateway's (``_ours``) and the vehicle's
+    (``_theirs``), and check them (``_check``) or take them in (``_report``).
+    """
+
+    prefix_ours = ""
+    prefix_theirs = ""
 
     def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
         """Listen on ``channel``; with None, frames are handed to ``on_message_received``."""
-        self.db = cantools.database.load_file(str(dbc))
+        self.db = cantools.database.load_file(str(dbc), strict=False)
         self.sm = config.safety.state_machine
         self.violations: list[str] = []
         self.frames: Counter[str] = Counter()
@@ -55,10 +62,6 @@ class SafetyMonitor(can.Listener):
         """Frames another node sent on purpose (a test of a second sender)."""
         self._lock = threading.Lock()
         self._counters: dict[int, int] = {}
-        self._velocity = 0.0
-        self._gear: int = Gear.PARK
-        self._wiper: int = Wiper.OFF
-        self._headlight: int = Headlight.OFF
         self._bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
         if channel is not None:
@@ -75,7 +78,8 @@ class SafetyMonitor(can.Listener):
         """No violation, and the gateway was seen sending."""
         with self._lock:
             assert self.violations == [], self.violations[:10]
-            assert sum(n for name, n in self.frames.items() if name.startswith("VGW_")) > 0
+            ours = sum(n for name, n in self.frames.items() if name.startswith(self.prefix_ours))
+            assert ours > 0
 
     def on_message_received(self, msg: can.Message) -> None:
         if msg.is_error_frame or bytes(msg.data) in self.forgiven:
@@ -87,10 +91,42 @@ class SafetyMonitor(can.Listener):
         with self._lock:
             self.frames[message.name] += 1
             values = message.decode(bytes(msg.data), decode_choices=False)
-            if message.name.startswith("VEH_"):
+            if message.name.startswith(self.prefix_theirs):
                 self._report(message.name, values)
-            else:
+            elif message.name.startswith(self.prefix_ours):
                 self._check(message, bytes(msg.data), values)
+
+    def _fail(self, message: cantools.database.Message, what: str) -> None:
+        self.violations.append(f"{message.name}: {what}")
+
+    def _counter(self, message: cantools.database.Message, counter: int) -> None:
+        """The rolling counter is one more than the last frame of the same id (4 bits)."""
+        last = self._counters.get(message.frame_id)
+        if last is not None and counter != (last + 1) % 16:
+            self._fail(message, f"counter {last} -> {counter}")
+        self._counters[message.frame_id] = counter
+
+    def _report(self, name: str, values: dict[str, object]) -> None:
+        raise NotImplementedError
+
+    def _check(
+        self, message: cantools.database.Message, data: bytes, values: dict[str, object]
+    ) -> None:
+        raise NotImplementedError
+
+
+class SafetyMonitor(_BusMonitor):
+    """Watches the reference protocol on a virtual bus channel."""
+
+    prefix_ours = "VGW_"
+    prefix_theirs = "VEH_"
+
+    def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
+        self._velocity = 0.0
+        self._gear: int = Gear.PARK
+        self._wiper: int = Wiper.OFF
+        self._headlight: int = Headlight.OFF
+        super().__init__(channel, config, dbc)
 
     def _report(self, name: str, values: dict[str, object]) -> None:
         if name == "VEH_Odometry":
@@ -101,19 +137,12 @@ class SafetyMonitor(can.Listener):
             self._wiper = int(values["Wiper"])
             self._headlight = int(values["Headlight"])
 
-    def _fail(self, message: cantools.database.Message, what: str) -> None:
-        self.violations.append(f"{message.name}: {what}")
-
     def _check(
         self, message: cantools.database.Message, data: bytes, values: dict[str, object]
     ) -> None:
         if crc8_j1850_bitwise(data[:7] + b"\0") != data[7]:  # over the frame, checksum 0
             self._fail(message, f"checksum {data.hex()}")
-        counter = int(values["Counter"])
-        last = self._counters.get(message.frame_id)
-        if last is not None and counter != (last + 1) % 16:
-            self._fail(message, f"counter {last} -> {counter}")
-        self._counters[message.frame_id] = counter
+        self._counter(message, int(values["Counter"]))
         for name, value in values.items():
             number = float(value)
             if not math.isfinite(number):
@@ -168,7 +197,7 @@ _RAPTOR_ENABLES = {
 }
 
 
-class RaptorMonitor(can.Listener):
+class RaptorMonitor(_BusMonitor):
     """Watches a Raptor kit's AKit_* requests, decoded with New Eagle's DBC.
 
     The rules, restated from the DBC's comments and the limits (not from vigateway's mapping):
@@ -184,48 +213,15 @@ class RaptorMonitor(can.Listener):
     - a request that runs the wipers forces the low beam on or finds it on.
     """
 
+    prefix_ours = "AKit_"
+    prefix_theirs = "DBW_"
+
     def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
-        self.db = cantools.database.load_file(str(dbc), strict=False)
-        self.sm = config.safety.state_machine
         self.steering_ratio = config.platform.steering_ratio or RAPTOR_STEERING_RATIO
-        self.violations: list[str] = []
-        self.frames: Counter[str] = Counter()
-        self.forgiven: set[bytes] = set()
-        self._lock = threading.Lock()
-        self._counters: dict[int, int] = {}
         self._speed = 0.0
         self._gear: int = Gear.PARK
         self._low_beam_on = False
-        self._bus: can.BusABC | None = None
-        self._notifier: can.Notifier | None = None
-        if channel is not None:
-            self._bus = can.Bus(interface="virtual", channel=channel)
-            self._notifier = can.Notifier(self._bus, [self])
-
-    def close(self) -> None:
-        if self._notifier is not None and self._bus is not None:
-            self._notifier.stop()
-            self._bus.shutdown()
-
-    def assert_clean(self) -> None:
-        with self._lock:
-            assert self.violations == [], self.violations[:10]
-            assert sum(n for name, n in self.frames.items() if name.startswith("AKit_")) > 0
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or bytes(msg.data) in self.forgiven:
-            return
-        try:
-            message = self.db.get_message_by_frame_id(msg.arbitration_id)
-        except KeyError:
-            return
-        with self._lock:
-            self.frames[message.name] += 1
-            values = message.decode(bytes(msg.data), decode_choices=False)
-            if message.name.startswith("DBW_"):
-                self._report(message.name, values)
-            elif message.name.startswith("AKit_"):
-                self._check(message, values)
+        super().__init__(channel, config, dbc)
 
     def _report(self, name: str, values: dict[str, object]) -> None:
         if name == "DBW_Misc":
@@ -235,9 +231,6 @@ class RaptorMonitor(can.Listener):
         elif name == "DBW_OtherActuatorsReport":
             self._low_beam_on = int(values["DBW_LowBeamState"]) == _RAPTOR_LOW_BEAM_ON
 
-    def _fail(self, message: cantools.database.Message, what: str) -> None:
-        self.violations.append(f"{message.name}: {what}")
-
     def _within(
         self, message: cantools.database.Message, name: str, value: float, lo: float, hi: float
     ) -> None:
@@ -245,17 +238,17 @@ class RaptorMonitor(can.Listener):
         if not lo - slack <= value <= hi + slack:
             self._fail(message, f"{name} = {value} outside [{lo}, {hi}]")
 
-    def _check(self, message: cantools.database.Message, values: dict[str, object]) -> None:
+    def _check(
+        self, message: cantools.database.Message, data: bytes, values: dict[str, object]
+    ) -> None:
+        del data  # the kit's checksums are 0 (New Eagle's driver sends them so)
         numbers = {name: float(value) for name, value in values.items()}
         for name, number in numbers.items():
             if not math.isfinite(number):
                 self._fail(message, f"{name} = {number}")
         counter = next((int(v) for n, v in numbers.items() if n.endswith("RollingCntr")), None)
         if counter is not None:
-            last = self._counters.get(message.frame_id)
-            if last is not None and counter != (last + 1) % 16:
-                self._fail(message, f"counter {last} -> {counter}")
-            self._counters[message.frame_id] = counter
+            self._counter(message, counter)
         enable = _RAPTOR_ENABLES.get(message.name)
         engaged = enable is not None and numbers[enable] == 1
         rules = {

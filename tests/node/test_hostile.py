@@ -148,9 +148,9 @@ def _fail(gateway: Gateway, task: str) -> None:
         case "safety":
             gateway.handle = boom  # type: ignore[method-assign]
         case "watchdog":
-            gateway._summary = boom  # type: ignore[method-assign]
+            gateway.reporter.summary = boom  # type: ignore[method-assign]
         case "can":
-            gateway._wait_for_cycle = boom  # type: ignore[assignment,method-assign]
+            gateway.schedule.wait_for_cycle = boom  # type: ignore[assignment,method-assign]
 
 
 @pytest.mark.parametrize("task", ["safety", "watchdog", "can"])

@@ -114,7 +114,7 @@ async def test_watchdog_pings_stop_when_only_the_tx_task_hangs(
                 await hang.wait()
                 return False
 
-            monkeypatch.setattr(g, "_wait_for_cycle", hung)
+            monkeypatch.setattr(g.schedule, "wait_for_cycle", hung)
             await asyncio.sleep(0.1)  # the cycle in flight ends, the next one hangs
             before = pings()
             cycles = g.counts["tx_ok"] + g.counts["tx_not_engaged"]

@@ -117,6 +117,11 @@ class PlatformInterface(ABC):
         del mapping, dbc, geometry, control_kind
         return cls(send)  # type: ignore[call-arg]
 
+    @property
+    def state_cycle_ms(self) -> float | None:
+        """How often state commands go out (None: every TX cycle)."""
+        return None
+
     def features(self) -> frozenset[ViFeature]:
         """The features this platform supports (the class's, unless it knows better)."""
         return type(self).supported_features

@@ -494,15 +494,23 @@ class SafetyStateMachine:
                 self._add(StateMachineReport.BAD_STATE, name, raw, enum(0))
                 member = enum(0)
             values[name] = member
+        self._take_flags(state, values)
+        return VehicleStateCommand(stamp_ns=state.stamp_ns, **values)  # type: ignore[arg-type]
+
+    def _take_flags(
+        self, source: VehicleStateCommand | VehicleStateReport, values: dict[str, object]
+    ) -> None:
+        """The on/off fields: a bool as it is; anything else is unknown (BAD_STATE).
+
+        An unknown one keeps the vehicle's reported value.
+        """
         for name in _FLAGS:
-            raw = getattr(state, name)
+            raw = getattr(source, name)
             if isinstance(raw, bool):
                 values[name] = raw
             else:
-                # Unknown: leave the vehicle as it is reported.
                 values[name] = getattr(self._state, name)
                 self._add(StateMachineReport.BAD_STATE, name, raw, values[name])
-        return VehicleStateCommand(stamp_ns=state.stamp_ns, **values)  # type: ignore[arg-type]
 
     def _headlight_for_wipers(self, state: VehicleStateCommand) -> Headlight | None:
         """Return the headlight to command so that running wipers have headlights, if needed."""
@@ -599,13 +607,7 @@ class SafetyStateMachine:
             else:
                 values[name] = getattr(self._state, name)
                 self._add(StateMachineReport.BAD_STATE, name, raw, values[name])
-        for name in _FLAGS:
-            raw = getattr(report, name)
-            if isinstance(raw, bool):
-                values[name] = raw
-            else:
-                values[name] = getattr(self._state, name)
-                self._add(StateMachineReport.BAD_STATE, name, raw, values[name])
+        self._take_flags(report, values)
         self._state = VehicleStateReport(stamp_ns=report.stamp_ns, **values)  # type: ignore[arg-type]
         self._check_requests(report.stamp_ns)
 
