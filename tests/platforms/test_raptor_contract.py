@@ -175,49 +175,54 @@ def test_a_requested_steering_rate_is_kept(kit: Kit, tire_rate: float) -> None:
     assert sent["AKit_SteeringWhlAngleVelocityLim"] >= 10
 
 
-def test_high_level_commands_steer_by_curvature() -> None:
+@pytest.fixture
+def curvature_kit() -> Iterator[tuple[Kit, Intake]]:
+    """The kit behind a high-level gateway's intake, engaged in Drive."""
+    k = Kit(control_kind="high_level")
+    wheelbase = k.rig.platform.wheelbase_m
+    intake = Intake(IntakeConfig(control_kind="high_level", wheelbase_m=wheelbase), k.sm)
+    k.engage(Gear.DRIVE)
+    yield k, intake
+    k.close()
+
+
+def send_high_level(kit: Kit, intake: Intake, velocity: float, curvature: float) -> None:
+    """One high-level command through the intake and one cycle, as the gateway does."""
+    p = kit.rig.platform
+    assert p.odometry is not None
+    kit.sm.update(p.odometry.value, p.state_report.value if p.state_report else None)
+    verdict = intake.accept(HighLevelControlCommand(0, velocity, curvature), kit.rig.now_ns)
+    assert isinstance(verdict, Accepted)
+    assert verdict.control is not None
+    kit.rig.cycle(verdict.control)
+
+
+def test_high_level_commands_steer_by_curvature(curvature_kit: tuple[Kit, Intake]) -> None:
     # ne_raptor_interface sends a HighLevelControlCommand's curvature as steering request type 2
     # (the kit's vehicle-level closed loop), with the same rate limit.
-    kit = Kit(control_kind="high_level")
-    try:
-        p = kit.rig.platform
-        intake = Intake(IntakeConfig(control_kind="high_level", wheelbase_m=p.wheelbase_m), kit.sm)
-        kit.engage(Gear.DRIVE)
-        for _ in range(30):
-            assert p.odometry is not None
-            kit.sm.update(p.odometry.value, p.state_report.value if p.state_report else None)
-            verdict = intake.accept(HighLevelControlCommand(0, 2.0, 0.05), kit.rig.now_ns)
-            assert isinstance(verdict, Accepted)
-            assert verdict.control is not None
-            kit.rig.cycle(verdict.control)
-        sent = kit.last("AKit_SteeringRequest")
-        assert sent["AKit_SteeringReqType"] == 2
-        assert sent["AKit_SteeringVehCurvatureReq"] == pytest.approx(0.05, abs=0.0001)
-        assert "AKit_SteeringWhlAngleReq" not in sent  # the type-2 layout
-        assert sent["AKit_SteeringWhlAngleVelocityLim"] == 230
-        assert sent["AKit_SteerCtrlEnblReq"] == 1
-        # The simulated kit steers the tire angle of that curvature.
-        model = kit.rig.ecu.model
-        assert model.commands.steer_rad == pytest.approx(math.atan(p.wheelbase_m * 0.05), abs=1e-3)
-    finally:
-        kit.close()
+    kit, intake = curvature_kit
+    for _ in range(30):
+        send_high_level(kit, intake, 2.0, 0.05)
+    sent = kit.last("AKit_SteeringRequest")
+    assert sent["AKit_SteeringReqType"] == 2
+    assert sent["AKit_SteeringVehCurvatureReq"] == pytest.approx(0.05, abs=0.0001)
+    assert "AKit_SteeringWhlAngleReq" not in sent  # the type-2 layout
+    assert sent["AKit_SteeringWhlAngleVelocityLim"] == 230
+    assert sent["AKit_SteerCtrlEnblReq"] == 1
+    # The simulated kit steers the tire angle of that curvature.
+    wheelbase = kit.rig.platform.wheelbase_m
+    steer = kit.rig.ecu.model.commands.steer_rad
+    assert steer == pytest.approx(math.atan(wheelbase * 0.05), abs=1e-3)
 
 
-def test_a_high_level_curvature_past_the_safety_limit_is_clamped_on_the_wire() -> None:
-    kit = Kit(control_kind="high_level")
-    try:
-        p = kit.rig.platform
-        intake = Intake(IntakeConfig(control_kind="high_level", wheelbase_m=p.wheelbase_m), kit.sm)
-        kit.engage(Gear.DRIVE)
-        verdict = intake.accept(HighLevelControlCommand(0, 1.0, 5.0), kit.rig.now_ns)
-        assert isinstance(verdict, Accepted)
-        assert verdict.control is not None
-        kit.rig.cycle(verdict.control)
-        sent = kit.last("AKit_SteeringRequest")
-        limit = kit.sm.config.curvature_limits.max
-        assert sent["AKit_SteeringVehCurvatureReq"] <= limit + 0.0001
-    finally:
-        kit.close()
+def test_a_high_level_curvature_past_the_safety_limit_is_clamped_on_the_wire(
+    curvature_kit: tuple[Kit, Intake],
+) -> None:
+    kit, intake = curvature_kit
+    send_high_level(kit, intake, 1.0, 5.0)
+    sent = kit.last("AKit_SteeringRequest")
+    limit = kit.sm.config.curvature_limits.max
+    assert sent["AKit_SteeringVehCurvatureReq"] <= limit + 0.0001
 
 
 def test_the_driver_stalk_and_cruise_buttons_are_blocked_only_while_engaged(kit: Kit) -> None:
