@@ -37,11 +37,14 @@ def _error(op: str, code: int) -> can.CanOperationError:
 class FaultyBus(can.BusABC):
     """A virtual bus on ``channel`` with the faults of ``faults``."""
 
-    def __init__(self, channel: str, faults: BusFaults) -> None:
-        self._inner = can.Bus(interface="virtual", channel=channel)
+    def __init__(self, channel: str, faults: BusFaults, inner: can.BusABC | None = None) -> None:
+        self._inner = inner or can.Bus(interface="virtual", channel=channel)
         self.faults = faults
-        self.channel_info = f"faulty virtual {channel}"
+        self.channel_info = f"faulty {self._inner.channel_info}"
         super().__init__(channel=channel)
+
+    def fileno(self) -> int:
+        return self._inner.fileno()  # the loop reads it, when the inner bus can be read so
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         f = self.faults
@@ -62,8 +65,13 @@ class FaultyBus(can.BusABC):
         super().shutdown()
 
 
-def opener(faults: BusFaults) -> Callable[[BusSettings], can.BusABC]:
-    """``open_bus`` for the rig: a faulty bus, or BusError while the interface is down."""
+def opener(
+    faults: BusFaults, inner: Callable[[str], can.BusABC] | None = None
+) -> Callable[[BusSettings], can.BusABC]:
+    """``open_bus`` for the rig: a faulty bus, or BusError while the interface is down.
+
+    ``inner`` opens the bus it wraps on a channel (python-can's virtual bus by default).
+    """
 
     def open_bus(settings: BusSettings) -> can.BusABC:
         channel = settings.channel
@@ -71,6 +79,6 @@ def opener(faults: BusFaults) -> Callable[[BusSettings], can.BusABC]:
             msg = f"cannot open socketcan bus {channel!r}: [Errno 19] No such device"
             raise BusError(msg)
         faults.opened += 1
-        return FaultyBus(channel, faults)
+        return FaultyBus(channel, faults, inner(channel) if inner is not None else None)
 
     return open_bus

@@ -1,7 +1,11 @@
-"""The gateway, the simulated vehicle and a client, in one process on a virtual bus.
+"""The gateway, the simulated vehicle and a client, in one process, on a clock the test controls.
 
-Everything real: the python-can virtual bus (a unique channel per test), UDP on loopback (a free
-port), the gateway's four tasks and the vehicle's ECU on the running loop.
+Everything real: a CAN bus that delivers on the loop (:mod:`tests.node.loopbus`, a unique
+channel per test), UDP on loopback (a free port), the gateway's four tasks and the vehicle's ECU
+on the running loop. Every clock is the loop's: the gateway's, the vehicle's, the client's
+stamps and the test's waits. Under ``looptime`` (``pytest.mark.looptime``) the loop's time is
+virtual: it moves only when every task waits, so a loaded CPU changes the wall time and nothing
+else.
 """
 
 from __future__ import annotations
@@ -9,7 +13,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
-import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 
@@ -32,6 +35,7 @@ from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.interface import FrameSender
 from vigateway.sim.ecu import SimEcu
 
+from .loopbus import LoopBus
 from .monitor import RaptorMonitor, SafetyMonitor, monitor_for
 
 BASE = """
@@ -48,8 +52,9 @@ resume_cycles = 5
 
 
 def drive(speed: float = 5.0, accel: float = 1.5, steer: float = 0.0) -> AckermannControlCommand:
+    """A command the client stamps when it sends it (with the loop's clock)."""
     return AckermannControlCommand(
-        stamp_ns=time.monotonic_ns(),
+        stamp_ns=0,
         lateral=AckermannLateralCommand(steering_tire_angle=steer),
         longitudinal=LongitudinalCommand(speed=speed, acceleration=accel),
     )
@@ -63,15 +68,24 @@ class Rig:
     shutdown: asyncio.Event
     task: asyncio.Task[None]
     channel: str
-    """The virtual bus channel: another bus on it is another node."""
+    """The bus channel: another bus on it (:meth:`node`) is another node."""
     monitor: SafetyMonitor | RaptorMonitor
+
+    def node(self) -> can.BusABC:
+        """Another node on the rig's bus."""
+        return LoopBus(self.channel)
+
+    def now_ns(self) -> int:
+        """The rig's clock (the loop's)."""
+        return loop_ns()
 
     async def stream(
         self, seconds: float, make: Callable[[], object] = drive, rate_hz: float = 50
     ) -> None:
         """Send commands at ``rate_hz`` for ``seconds``."""
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        loop = asyncio.get_running_loop()
+        end = loop.time() + seconds
+        while loop.time() < end:
             self.client.send(make())
             await asyncio.sleep(1 / rate_hz)
 
@@ -92,9 +106,10 @@ class Rig:
         self.client.send(VehicleStateCommand(gear=Gear.DRIVE))
 
     async def until(self, condition: Callable[[], bool], timeout: float = 10.0) -> None:
-        end = time.monotonic() + timeout
+        loop = asyncio.get_running_loop()
+        end = loop.time() + timeout
         while not condition():
-            if time.monotonic() > end:
+            if loop.time() > end:
                 raise AssertionError("condition not reached in time")
             await asyncio.sleep(0.01)
 
@@ -103,6 +118,15 @@ class Rig:
         await self.stream(seconds)
         assert self.gateway.platform.engaged
         assert self.ecu.model.dbw_engaged
+
+
+def loop_ns() -> int:
+    """The running loop's time in ns: the clock of everything in the rig."""
+    return round(asyncio.get_running_loop().time() * 1e9)
+
+
+def _loop_bus(settings: BusSettings) -> can.BusABC:
+    return LoopBus(settings.channel)
 
 
 @contextlib.asynccontextmanager
@@ -123,13 +147,21 @@ async def running(
         else:
             section = msgspec.structs.replace(current, **changes)
         config = dataclasses.replace(config, **{name: section})
-    extra = {"open_bus": open_bus} if open_bus is not None else {}
     monitor: SafetyMonitor | RaptorMonitor | None = None
     try:
-        async with local_system(config, wrap_send=wrap_send, **extra) as system:
+        async with local_system(
+            config,
+            wrap_send=wrap_send,
+            open_bus=open_bus or _loop_bus,
+            open_vehicle_bus=_loop_bus,
+            interface="loop",
+            clock=loop_ns,
+        ) as system:
             g = system.gateway
             assert isinstance(g.platform, DbcPlatform)
-            monitor = monitor_for(system.channel, g.config, g.platform.mapping.dbc_path)
+            monitor = monitor_for(
+                system.channel, g.config, g.platform.mapping.dbc_path, open_bus=LoopBus
+            )
             yield Rig(
                 g, system.ecu, system.client, system.shutdown, system.task, system.channel, monitor
             )

@@ -16,9 +16,11 @@ attaches it to every end-to-end and fault test and fails a test that passes with
 
 from __future__ import annotations
 
+import asyncio
 import math
 import threading
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import can
@@ -52,8 +54,18 @@ class _BusMonitor(can.Listener):
     prefix_ours = ""
     prefix_theirs = ""
 
-    def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
-        """Listen on ``channel``; with None, frames are handed to ``on_message_received``."""
+    def __init__(
+        self,
+        channel: str | None,
+        config: Config,
+        dbc: Path,
+        open_bus: Callable[[str], can.BusABC] | None = None,
+    ) -> None:
+        """Listen on ``channel``; with None, frames are handed to ``on_message_received``.
+
+        ``open_bus`` opens the listening bus on the channel (python-can's virtual bus by
+        default); one with a file descriptor is read on the running loop.
+        """
         self.db = cantools.database.load_file(str(dbc), strict=False)
         self.sm = config.safety.state_machine
         self.violations: list[str] = []
@@ -65,8 +77,13 @@ class _BusMonitor(can.Listener):
         self._bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
         if channel is not None:
-            self._bus = can.Bus(interface="virtual", channel=channel)
-            self._notifier = can.Notifier(self._bus, [self])
+            if open_bus is None:
+                self._bus = can.Bus(interface="virtual", channel=channel)
+                self._notifier = can.Notifier(self._bus, [self])
+            else:
+                self._bus = open_bus(channel)
+                loop = asyncio.get_running_loop()
+                self._notifier = can.Notifier(self._bus, [self], loop=loop)
 
     def close(self) -> None:
         """Stop listening (not ``stop``: the Notifier calls that of its listeners)."""
@@ -121,12 +138,18 @@ class SafetyMonitor(_BusMonitor):
     prefix_ours = "VGW_"
     prefix_theirs = "VEH_"
 
-    def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
+    def __init__(
+        self,
+        channel: str | None,
+        config: Config,
+        dbc: Path,
+        open_bus: Callable[[str], can.BusABC] | None = None,
+    ) -> None:
         self._velocity = 0.0
         self._gear: int = Gear.PARK
         self._wiper: int = Wiper.OFF
         self._headlight: int = Headlight.OFF
-        super().__init__(channel, config, dbc)
+        super().__init__(channel, config, dbc, open_bus)
 
     def _report(self, name: str, values: dict[str, object]) -> None:
         if name == "VEH_Odometry":
@@ -216,12 +239,18 @@ class RaptorMonitor(_BusMonitor):
     prefix_ours = "AKit_"
     prefix_theirs = "DBW_"
 
-    def __init__(self, channel: str | None, config: Config, dbc: Path) -> None:
+    def __init__(
+        self,
+        channel: str | None,
+        config: Config,
+        dbc: Path,
+        open_bus: Callable[[str], can.BusABC] | None = None,
+    ) -> None:
         self.steering_ratio = config.platform.steering_ratio or RAPTOR_STEERING_RATIO
         self._speed = 0.0
         self._gear: int = Gear.PARK
         self._low_beam_on = False
-        super().__init__(channel, config, dbc)
+        super().__init__(channel, config, dbc, open_bus)
 
     def _report(self, name: str, values: dict[str, object]) -> None:
         if name == "DBW_Misc":
@@ -314,8 +343,12 @@ class RaptorMonitor(_BusMonitor):
             self._fail(message, f"wipers {wiper} without the low beam")
 
 
-def monitor_for(channel: str | None, config: Config, dbc: Path) -> SafetyMonitor | RaptorMonitor:
+def monitor_for(
+    channel: str | None,
+    config: Config,
+    dbc: Path,
+    open_bus: Callable[[str], can.BusABC] | None = None,
+) -> SafetyMonitor | RaptorMonitor:
     """The monitor of a config's platform (the reference protocol's, or the Raptor kit's)."""
-    if config.platform.name == "raptor":
-        return RaptorMonitor(channel, config, dbc)
-    return SafetyMonitor(channel, config, dbc)
+    cls = RaptorMonitor if config.platform.name == "raptor" else SafetyMonitor
+    return cls(channel, config, dbc, open_bus)

@@ -13,6 +13,7 @@ import pytest
 
 from tests.node.faultbus import BusFaults, opener
 from tests.node.harness import Rig, running
+from tests.node.loopbus import LoopBus
 from vigateway.node.bushealth import (
     CRTL_ACTIVE,
     CRTL_TX_PASSIVE,
@@ -27,7 +28,7 @@ ERR_PROTOCOL = 0x008
 
 def _node(rig: Rig) -> can.BusABC:
     """Another node on the gateway's bus."""
-    return can.Bus(interface="virtual", channel=rig.channel)
+    return rig.node()
 
 
 def _error_frame(class_bits: int, state: int = 0) -> can.Message:
@@ -60,9 +61,10 @@ async def _resumes_only_after_engage(rig: Rig) -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_a_full_tx_queue_is_retried_within_the_cycle() -> None:
     faults = BusFaults()
-    async with running(open_bus=opener(faults)) as rig:
+    async with running(open_bus=opener(faults, LoopBus)) as rig:
         await rig.engage_and_drive()
         async with rig.streaming():
             faults.refuse_sends = 2  # two refusals: the third attempt goes out
@@ -76,9 +78,10 @@ async def test_a_full_tx_queue_is_retried_within_the_cycle() -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_persistent_send_failures_are_critical() -> None:
     faults = BusFaults()
-    async with running(open_bus=opener(faults)) as rig:
+    async with running(open_bus=opener(faults, LoopBus)) as rig:
         await rig.engage_and_drive()
         g = rig.gateway
         async with rig.streaming():
@@ -99,10 +102,11 @@ async def test_persistent_send_failures_are_critical() -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_the_interface_going_away_stops_then_reopens_disengaged() -> None:
     faults = BusFaults()
     async with running(
-        open_bus=opener(faults), bus={"reopen_backoff_ms": 20, "reopen_backoff_max_ms": 80}
+        open_bus=opener(faults, LoopBus), bus={"reopen_backoff_ms": 20, "reopen_backoff_max_ms": 80}
     ) as rig:
         await rig.engage_and_drive()
         g = rig.gateway
@@ -121,6 +125,7 @@ async def test_the_interface_going_away_stops_then_reopens_disengaged() -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_bus_off_is_critical_and_the_restart_needs_an_engage() -> None:
     async with running() as rig:
         await rig.engage_and_drive()
@@ -144,6 +149,7 @@ async def test_bus_off_is_critical_and_the_restart_needs_an_engage() -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_error_passive_beyond_its_limit_is_critical() -> None:
     async with running(bus={"error_passive_limit_ms": 100}) as rig:
         await rig.engage_and_drive()
@@ -162,6 +168,7 @@ async def test_error_passive_beyond_its_limit_is_critical() -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_an_error_frame_storm_is_critical() -> None:
     async with running(bus={"error_frames_per_s": 50}) as rig:
         await rig.engage_and_drive()
@@ -178,6 +185,7 @@ async def test_an_error_frame_storm_is_critical() -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_a_second_sender_of_our_command_ids_is_critical() -> None:
     async with running(watchdog={"foreign_sender_hold_ms": 200}) as rig:
         await rig.engage_and_drive()
@@ -202,6 +210,7 @@ async def test_a_second_sender_of_our_command_ids_is_critical() -> None:
 
 @pytest.mark.parametrize("fault", ["silent", "frozen", "bad_checksum", "skip_counter"])
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_a_silent_frozen_or_corrupt_vehicle_is_critical(fault: str) -> None:
     async with running() as rig:
         await rig.engage_and_drive()

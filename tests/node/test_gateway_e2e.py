@@ -8,7 +8,6 @@ import math
 import os
 import socket
 import stat
-import time
 from pathlib import Path
 
 import can
@@ -30,9 +29,9 @@ from vigateway.messages import (
 from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase, StopReason
 
-from .harness import drive, running
+from .harness import drive, loop_ns, running
 
-pytestmark = pytest.mark.asyncio
+pytestmark = [pytest.mark.asyncio, pytest.mark.looptime(start=1000)]
 
 
 async def test_engage_drive_and_reports_come_back() -> None:
@@ -96,9 +95,9 @@ async def test_stale_commands_stop_the_car_with_hazards_then_resume_by_the_rule(
         rig.engage()
         await rig.stream(3.0)
         assert rig.ecu.model.velocity_mps > 2.5
-        silent_at = time.monotonic()
+        silent_at = asyncio.get_running_loop().time()
         await rig.until(lambda: rig.gateway.supervisor.phase is Phase.STOPPING, timeout=2)
-        assert time.monotonic() - silent_at < 1.0
+        assert asyncio.get_running_loop().time() - silent_at < 1.0
         assert rig.gateway.supervisor.reason is StopReason.STALE_COMMANDS
         await rig.until(lambda: rig.ecu.model.blinker == Blinker.HAZARD, timeout=2)
         await rig.until(lambda: rig.gateway.supervisor.phase is Phase.HOLDING, timeout=10)
@@ -117,12 +116,12 @@ async def test_stale_commands_stop_the_car_with_hazards_then_resume_by_the_rule(
 
 async def test_old_and_out_of_order_stamps_are_dropped() -> None:
     async with running() as rig:
-        now = time.monotonic_ns()
+        now = loop_ns()
         rig.client.send(drive())
         rig.client.send(dataclasses.replace(drive(), stamp_ns=now - 10**9))
         error = await rig.client.wait_for("error")
         assert error["code"] == "old_data"
-        newest = time.monotonic_ns()
+        newest = loop_ns()
         rig.client.send(dataclasses.replace(drive(), stamp_ns=newest))
         rig.client.send(dataclasses.replace(drive(), stamp_ns=newest - 1000))
         error = await rig.client.wait_for("error")
@@ -333,6 +332,7 @@ async def test_an_authenticated_link(tmp_path: Path) -> None:
         host, port = rig.gateway.link.udp_address or ("", 0)
         signed = await GatewayClient.connect(host, port, key=b"s" * 32)
         wrong = await GatewayClient.connect(host, port, key=b"t" * 32)
+        signed.clock = wrong.clock = loop_ns  # the rig's clock stamps their commands
         try:
             await signed.subscribe()
             signed.engage()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import math
-import time
 
 import can
 import pytest
@@ -20,9 +19,9 @@ from vigateway.messages import (
 from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase
 
-from .harness import drive, running
+from .harness import drive, loop_ns, running
 
-pytestmark = pytest.mark.asyncio
+pytestmark = [pytest.mark.asyncio, pytest.mark.looptime(start=1000)]
 
 
 def _stamped(command: AckermannControlCommand, stamp_ns: int) -> AckermannControlCommand:
@@ -30,7 +29,7 @@ def _stamped(command: AckermannControlCommand, stamp_ns: int) -> AckermannContro
 
 
 def high_level(speed: float, curvature: float) -> HighLevelControlCommand:
-    return HighLevelControlCommand(time.monotonic_ns(), speed, curvature)
+    return HighLevelControlCommand(loop_ns(), speed, curvature)
 
 
 async def test_high_level_curvature_and_speed() -> None:
@@ -57,7 +56,7 @@ async def test_the_accel_filter_smooths_a_step() -> None:
         rig.engage()
         await rig.stream(0.5, lambda: drive(speed=5.0, accel=0.0))
         # Two commands 20 ms apart by their stamps (the filter's time, whatever the load).
-        t = time.monotonic_ns()
+        t = loop_ns()
         rig.client.send(_stamped(drive(speed=5.0, accel=0.0), t))
         rig.client.send(_stamped(drive(speed=5.0, accel=2.0), t + 20_000_000))
         await rig.until(
@@ -76,7 +75,7 @@ async def test_the_accel_filter_smooths_a_step() -> None:
 async def test_a_basic_gateway_stops_with_basic_commands() -> None:
     async with running(node={"control_command": "basic"}) as rig:
         rig.engage()
-        await rig.stream(2.0, lambda: VehicleControlCommand(time.monotonic_ns(), 1.0, 5.0))
+        await rig.stream(2.0, lambda: VehicleControlCommand(loop_ns(), 1.0, 5.0))
         assert rig.ecu.model.velocity_mps > 1.0
         await rig.until(lambda: rig.gateway.supervisor.phase is Phase.STOPPING, timeout=2)
         await asyncio.sleep(0.8)
@@ -92,7 +91,7 @@ async def test_a_basic_gateway_stops_with_basic_commands() -> None:
 async def test_a_raw_gateway_stops_with_the_brake() -> None:
     async with running(node={"control_command": "raw"}) as rig:
         rig.engage()
-        await rig.stream(1.5, lambda: RawControlCommand(time.monotonic_ns(), 40, 0, 12, 0))
+        await rig.stream(1.5, lambda: RawControlCommand(loop_ns(), 40, 0, 12, 0))
         assert rig.ecu.model.velocity_mps > 0.5
         await rig.until(lambda: rig.gateway.supervisor.phase is not Phase.ACTIVE, timeout=2)
         await asyncio.sleep(0.5)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-import time
 from collections.abc import Callable
 
 import can
@@ -23,9 +22,10 @@ from vigateway.node.local import local_system
 from vigateway.node.system import open_system
 from vigateway.safety.supervisor import Phase, StopReason
 
-from .harness import BASE, Rig, drive, running
+from .harness import BASE, Rig, drive, loop_ns, running
+from .loopbus import LoopBus
 
-pytestmark = pytest.mark.asyncio
+pytestmark = [pytest.mark.asyncio, pytest.mark.looptime(start=1000)]
 
 
 def _ackermann(stamp: object, speed: float = 5.0) -> bytes:
@@ -40,9 +40,9 @@ def _ackermann(stamp: object, speed: float = 5.0) -> bytes:
 
 async def _drive_to(rig: Rig, speed_mps: float) -> None:
     rig.engage()
-    end = time.monotonic() + 30
+    end = asyncio.get_running_loop().time() + 30
     while rig.ecu.model.velocity_mps < speed_mps:
-        assert time.monotonic() < end, "the car did not reach the speed"
+        assert asyncio.get_running_loop().time() < end, "the car did not reach the speed"
         rig.client.send(drive(speed=speed_mps + 2, accel=2.0))
         await asyncio.sleep(0.02)
 
@@ -50,10 +50,10 @@ async def _drive_to(rig: Rig, speed_mps: float) -> None:
 async def _speed_at_disengage(rig: Rig, until: Callable[[], bool], timeout: float = 40) -> float:
     """Watch the vehicle until ``until()``; the speed it had when its DBW dropped out."""
     model = rig.ecu.model
-    end = time.monotonic() + timeout
+    end = asyncio.get_running_loop().time() + timeout
     speed: float | None = None
     while not until():
-        assert time.monotonic() < end, "the gateway did not end"
+        assert asyncio.get_running_loop().time() < end, "the gateway did not end"
         if speed is None and not model.dbw_engaged:
             speed = model.velocity_mps
         await asyncio.sleep(0.005)
@@ -90,7 +90,7 @@ async def test_a_stamp_from_the_future_is_refused_and_locks_nobody_out(ahead_ns:
         rig.engage()
         await asyncio.sleep(0.5)
         rig.client.drain()
-        stamp = min(time.monotonic_ns() + ahead_ns, 2**63 - 1)
+        stamp = min(loop_ns() + ahead_ns, 2**63 - 1)
         rig.client.send_bytes(_ackermann(stamp))
         error = await rig.client.wait_for("error")
         assert error["code"] == "future_stamp"
@@ -215,7 +215,12 @@ async def test_a_gateway_refuses_to_start_beside_another_sender_of_its_ids() -> 
     async with running() as rig:  # the first gateway sends its command ids on the channel
         await rig.stream(0.3)
         config = _config()
-        async with open_system(config, bus=BusSettings(channel=rig.channel)) as system:
+        async with open_system(
+            config,
+            bus=BusSettings(interface="loop", channel=rig.channel),
+            open_bus=lambda settings: LoopBus(settings.channel),
+            clock=loop_ns,
+        ) as system:
             with pytest.raises(BusError, match="already on the bus"):
                 await system.task
             second = system.gateway

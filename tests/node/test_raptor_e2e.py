@@ -18,6 +18,7 @@ from .monitor import RaptorMonitor
 
 pytestmark = [
     pytest.mark.asyncio,
+    pytest.mark.looptime(start=1000),
     pytest.mark.skipif(
         not RAPTOR_DBC.exists(), reason=f"{RAPTOR_DBC} is absent (the shared real-data folder)"
     ),

@@ -40,6 +40,7 @@ class _Gate:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_watchdog_pings_stop_while_the_tx_cycle_is_stuck(tmp_path: Path) -> None:
     path = str(tmp_path / "notify.sock")
     server = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
@@ -85,6 +86,7 @@ async def test_watchdog_pings_stop_while_the_tx_cycle_is_stuck(tmp_path: Path) -
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_watchdog_pings_stop_when_only_the_tx_task_hangs(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -47,6 +47,8 @@ class GatewayClient:
         self._renew: asyncio.Task[None] | None = None
         self.json = True
         self.signer: Signer | None = None
+        self.clock: Callable[[], int] = time.monotonic_ns
+        """Stamps the commands sent without one (the gateway's monotonic clock)."""
 
     @classmethod
     async def connect(
@@ -74,7 +76,7 @@ class GatewayClient:
     def send(self, command: object) -> None:
         """Send a command of the message model (stamped now if it has no stamp)."""
         if getattr(command, "stamp_ns", None) == 0:
-            command = replace(command, stamp_ns=time.monotonic_ns())  # type: ignore[type-var]
+            command = replace(command, stamp_ns=self.clock())  # type: ignore[type-var]
         self.send_bytes(protocol.encode_command(command, json=self.json))
 
     def send_dict(self, obj: dict[str, object]) -> None:

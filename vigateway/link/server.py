@@ -33,6 +33,7 @@ import stat
 import struct
 import time
 from collections import Counter, OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -98,12 +99,14 @@ class LinkServer:
     udp_address: tuple[str, int] | None = None
     verifier: Verifier | None = None
     """Set: only signed datagrams are accepted (see :mod:`vigateway.link.auth`)."""
+    clock: Callable[[], int] = time.monotonic_ns
+    """The monotonic clock arrivals are stamped with (the gateway's)."""
 
     async def start(self) -> None:
         """Open the UDP endpoint (and the Unix socket, if configured)."""
         loop = asyncio.get_running_loop()
         s = self.settings
-        self._newcomers = _Sender(tokens=self._burst(), last_ns=time.monotonic_ns())
+        self._newcomers = _Sender(tokens=self._burst(), last_ns=self.clock())
         udp = socket.socket(
             socket.AF_INET6 if ":" in s.udp_host else socket.AF_INET, socket.SOCK_DGRAM
         )
@@ -156,7 +159,7 @@ class LinkServer:
 
         ``uid``: the sender's user, for datagrams on the Unix socket.
         """
-        now_ns = time.monotonic_ns()
+        now_ns = self.clock()
         self.counts["datagrams"] += 1
         json = protocol.is_json(data[HEADER_BYTES:] if is_signed(data) else data)
         refused = self._refusal(data, addr, transport=transport, uid=uid, now_ns=now_ns)
@@ -297,7 +300,7 @@ class LinkServer:
         """Send a report to every live subscriber (at most ``max_subscribers``)."""
         if not self._subscribers:
             return
-        now_ns = time.monotonic_ns()
+        now_ns = self.clock()
         for addr, sender in list(self._subscribers.items()):
             if sender.subscribed_until_ns <= now_ns:
                 del self._subscribers[addr]
@@ -307,7 +310,7 @@ class LinkServer:
     @property
     def subscribers(self) -> int:
         """How many addresses receive reports now."""
-        now_ns = time.monotonic_ns()
+        now_ns = self.clock()
         return sum(1 for s in self._subscribers.values() if s.subscribed_until_ns > now_ns)
 
     @property

@@ -115,7 +115,7 @@ class Gateway:
             self.sm,
         )
         self.queue: asyncio.Queue[Received | None] = asyncio.Queue(config.link.queue_size)
-        self.link = LinkServer(config.link, self.queue)
+        self.link = LinkServer(config.link, self.queue, clock=clock)
         self.listening = asyncio.Event()
         """Set once the link's sockets are open (``link.udp_address`` is known)."""
         if config.link.key_file is not None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import time
 import uuid
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
@@ -26,8 +27,8 @@ from vigateway.platforms.interface import FrameSender
 from vigateway.sim.ecu import SimEcu
 
 
-def _virtual(settings: BusSettings) -> can.BusABC:
-    return can.Bus(interface="virtual", channel=settings.channel)
+def _plain(settings: BusSettings) -> can.BusABC:
+    return can.Bus(interface=settings.interface, channel=settings.channel)
 
 
 @dataclass
@@ -45,29 +46,42 @@ class LocalSystem:
 
 
 @contextlib.asynccontextmanager
-async def local_system(
+async def local_system(  # noqa: PLR0913 (the test harness's options, by keyword)
     config: Config,
     *,
     recorder: Recorder | None = None,
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
-    open_bus: Callable[[BusSettings], can.BusABC] = _virtual,
+    open_bus: Callable[[BusSettings], can.BusABC] = _plain,
+    open_vehicle_bus: Callable[[BusSettings], can.BusABC] = _plain,
+    interface: str = "virtual",
+    clock: Callable[[], int] = time.monotonic_ns,
 ) -> AsyncIterator[LocalSystem]:
     """Start everything; on exit, stop the gateway in order, then the vehicle.
 
-    ``open_bus`` opens the gateway's bus on the virtual channel (and again when the gateway
-    reopens it); the vehicle has a plain virtual bus of its own on the channel.
+    On a channel of its own of an in-process ``interface`` (python-can's virtual bus; the tests
+    bring one that delivers on the loop). ``open_bus`` opens the gateway's bus on it (and again
+    when the gateway reopens it), ``open_vehicle_bus`` the vehicle's own bus on the channel.
+    ``clock`` is everyone's monotonic clock, the client's stamps too.
     """
     channel = f"vigateway-{uuid.uuid4().hex[:12]}"
     link = msgspec.structs.replace(config.link, udp_port=0)
     config = dataclasses.replace(config, link=link)
-    settings = BusSettings(interface="virtual", channel=channel)
+    settings = BusSettings(interface=interface, channel=channel)
     async with open_system(
-        config, bus=settings, sim=True, recorder=recorder, wrap_send=wrap_send, open_bus=open_bus
+        config,
+        bus=settings,
+        sim=True,
+        recorder=recorder,
+        wrap_send=wrap_send,
+        open_bus=open_bus,
+        open_vehicle_bus=open_vehicle_bus,
+        clock=clock,
     ) as system:
         gateway, ecu = system.gateway, system.ecu
         assert ecu is not None  # noqa: S101 (sim=True)
         host, port = gateway.link.udp_address or ("", 0)
         client = await GatewayClient.connect(host, port)
+        client.clock = clock
         try:
             await client.subscribe()
             while gateway.platform.odometry is None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 
@@ -59,14 +60,18 @@ async def open_system(  # noqa: PLR0913 (the parts a caller may bring)
     notify: SdNotify | None = None,
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
     open_bus: Callable[[BusSettings], can.BusABC] = buses.open_bus,
+    open_vehicle_bus: Callable[[BusSettings], can.BusABC] = buses.open_bus,
     shutdown: asyncio.Event | None = None,
+    clock: Callable[[], int] = time.monotonic_ns,
 ) -> AsyncIterator[System]:
     """Start the gateway (and the vehicle with ``sim``); yield once its link listens.
 
     ``bus`` overrides the config's bus, ``dbc`` the mapping's DBC; ``open_bus`` opens the
-    gateway's bus (again when it reopens it: tests hand in a faulty one). A gateway that fails
-    to start raises its error here. On exit the gateway stops in order (``shutdown``), then the
-    vehicle; an error of the gateway's run is the caller's to take from ``task``.
+    gateway's bus (again when it reopens it: tests hand in a faulty one), ``open_vehicle_bus``
+    the simulated vehicle's; ``clock`` is the monotonic clock of both (tests: the loop's). A
+    gateway that fails to start raises its error here. On exit the gateway stops in order
+    (``shutdown``), then the vehicle; an error of the gateway's run is the caller's to take from
+    ``task``.
     """
     settings = bus or config_bus(config)
     b = config.bus
@@ -87,14 +92,17 @@ async def open_system(  # noqa: PLR0913 (the parts a caller may bring)
         platform = build_platform(config, send, dbc)
         ecu: SimEcu | None = None
         if sim:
-            if settings.interface != "virtual" or not isinstance(platform, DbcPlatform):
+            shared = settings.interface == "virtual" or open_vehicle_bus is not buses.open_bus
+            if not shared or not isinstance(platform, DbcPlatform):
                 msg = "the in-process simulated vehicle needs the virtual bus and a mapping"
                 where = str(config.path) if config.path else None
                 raise ConfigError(msg, path=where, key="sim.enabled")
             ecu = SimEcu(platform.mapping)
-            vehicle_bus = buses.open_bus(settings)
-            sim_task = asyncio.create_task(serve(vehicle_bus, ecu, sim_stop), name="sim")
-        gateway = Gateway(config, managed, platform, notify=notify, recorder=recorder)
+            vehicle_bus = open_vehicle_bus(settings)
+            sim_task = asyncio.create_task(
+                serve(vehicle_bus, ecu, sim_stop, clock=clock), name="sim"
+            )
+        gateway = Gateway(config, managed, platform, notify=notify, recorder=recorder, clock=clock)
         task = asyncio.create_task(gateway.run(stop), name="gateway")
         listening = asyncio.create_task(gateway.listening.wait())
         await asyncio.wait({task, listening}, return_when=asyncio.FIRST_COMPLETED)

@@ -15,6 +15,10 @@ from collections import Counter, deque
 from collections.abc import Callable
 
 _FINE_S = 0.001  # epoll wakes in whole milliseconds
+_DUE_S = 1e-6
+"""A time this close is reached: a timer wakes at its time, give or take the clock's resolution
+(a loop whose clock has coarser steps than a float, a virtual one, would otherwise wait again
+for the same instant forever)."""
 FIGURES = 20_000
 """Figures kept (the latest only: memory stays flat however long the gateway runs)."""
 
@@ -85,7 +89,7 @@ class TxSchedule:
         """
         loop = asyncio.get_running_loop()
         while True:
-            now = loop.time()
+            now = loop.time() + _DUE_S
             if self._prompt and now >= earliest_prompt:
                 self._prompt = False
                 return True

@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
@@ -198,8 +199,15 @@ class SimEcu:
         )
 
 
-async def serve(bus: can.BusABC, ecu: SimEcu, stop: asyncio.Event, *, tick_ms: float = 5.0) -> None:
-    """Run the ECU on ``bus`` until ``stop`` is set, on absolute monotonic deadlines."""
+async def serve(
+    bus: can.BusABC,
+    ecu: SimEcu,
+    stop: asyncio.Event,
+    *,
+    tick_ms: float = 5.0,
+    clock: Callable[[], int] = time.monotonic_ns,
+) -> None:
+    """Run the ECU on ``bus`` until ``stop`` is set, on absolute deadlines of ``clock``."""
     loop = asyncio.get_running_loop()
     inbox: list[can.Message] = []
     failed: list[Exception] = []
@@ -211,7 +219,7 @@ async def serve(bus: can.BusABC, ecu: SimEcu, stop: asyncio.Event, *, tick_ms: f
             if failed:
                 msg = f"simulated vehicle: receive failed: {failed[0]}"
                 raise BusError(msg) from failed[0]
-            now_ns = time.monotonic_ns()
+            now_ns = clock()
             frames, inbox[:] = list(inbox), []
             for frame in frames:
                 ecu.receive(frame, now_ns)
