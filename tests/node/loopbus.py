@@ -13,12 +13,14 @@ from __future__ import annotations
 import contextlib
 import select
 import socket
+import threading
 import time
 from collections import deque
 
 import can
 
 _CHANNELS: dict[str, list[LoopBus]] = {}
+_REGISTRY_LOCK = threading.Lock()
 
 
 class LoopBus(can.BusABC):
@@ -32,7 +34,9 @@ class LoopBus(can.BusABC):
         self._read.setblocking(False)
         self._wake.setblocking(False)
         self._open = True
-        _CHANNELS.setdefault(channel, []).append(self)
+        self._lock = threading.Lock()
+        with _REGISTRY_LOCK:
+            _CHANNELS.setdefault(channel, []).append(self)
         super().__init__(channel=channel, **kwargs)  # type: ignore[arg-type]
 
     def fileno(self) -> int:
@@ -42,7 +46,9 @@ class LoopBus(can.BusABC):
         del timeout
         if not self._open:
             raise can.CanOperationError("Cannot operate on a closed bus")
-        for peer in list(_CHANNELS.get(self._channel, ())):
+        with _REGISTRY_LOCK:
+            peers = list(_CHANNELS.get(self._channel, ()))
+        for peer in peers:
             if peer is not self:
                 peer._deliver(msg)
 
@@ -60,34 +66,37 @@ class LoopBus(can.BusABC):
             channel=self._channel,
             check=False,
         )
-        was_empty = not self._inbox
-        self._inbox.append(copy)
-        if was_empty:
-            with contextlib.suppress(BlockingIOError):
-                self._wake.send(b"\0")
+        with self._lock:  # a sender may be another thread (the soak's traffic)
+            was_empty = not self._inbox
+            self._inbox.append(copy)
+            if was_empty:
+                with contextlib.suppress(BlockingIOError, OSError):
+                    self._wake.send(b"\0")
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if not self._open:
             raise can.CanOperationError("Cannot operate on a closed bus")
         if not self._inbox and timeout != 0:
             select.select([self._read], [], [], timeout)
-        if not self._inbox:
-            return None, False
-        msg = self._inbox.popleft()
-        if not self._inbox:
-            with contextlib.suppress(BlockingIOError):
-                while self._read.recv(4096):
-                    pass
+        with self._lock:
+            if not self._inbox:
+                return None, False
+            msg = self._inbox.popleft()
+            if not self._inbox:
+                with contextlib.suppress(BlockingIOError):
+                    while self._read.recv(4096):
+                        pass
         return msg, False
 
     def shutdown(self) -> None:
         if self._open:
             self._open = False
-            peers = _CHANNELS.get(self._channel, [])
-            if self in peers:
-                peers.remove(self)
-            if not peers:
-                _CHANNELS.pop(self._channel, None)
+            with _REGISTRY_LOCK:
+                peers = _CHANNELS.get(self._channel, [])
+                if self in peers:
+                    peers.remove(self)
+                if not peers:
+                    _CHANNELS.pop(self._channel, None)
             self._read.close()
             self._wake.close()
         super().shutdown()

@@ -28,6 +28,7 @@ import can
 from vigateway.platforms.interface import FrameSender
 
 from .harness import Rig, drive, running
+from .loopbus import LoopBus
 
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 
@@ -87,7 +88,7 @@ class _Traffic(threading.Thread):
 
     def __init__(self, channel: str, fps: int) -> None:
         super().__init__(name="traffic", daemon=True)
-        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.bus = LoopBus(channel)
         self.fps = fps
         self.sent = 0
         self.stop_event = threading.Event()
