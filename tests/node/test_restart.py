@@ -10,7 +10,6 @@ import asyncio
 import contextlib
 import uuid
 
-import can
 import pytest
 
 from vigateway.bus import ManagedBus
@@ -23,18 +22,19 @@ from vigateway.platforms.factory import build_platform
 from vigateway.safety.supervisor import Phase
 from vigateway.sim.ecu import SimEcu, serve
 
-from .harness import BASE, drive
+from .harness import BASE, drive, loop_ns
+from .loopbus import LoopBus
 
 CONFIG = parse_config(BASE)
 
 
 class _Started:
     def __init__(self, channel: str) -> None:
-        self.bus = ManagedBus(lambda: can.Bus(interface="virtual", channel=channel))
+        self.bus = ManagedBus(lambda: LoopBus(channel))
         platform = build_platform(CONFIG, self.bus)
         assert isinstance(platform, DbcPlatform)
         self.platform = platform
-        self.gateway = Gateway(CONFIG, self.bus, platform)
+        self.gateway = Gateway(CONFIG, self.bus, platform, clock=loop_ns)
         self.shutdown = asyncio.Event()
         self.task = asyncio.create_task(self.gateway.run(self.shutdown))
         self.client: GatewayClient | None = None
@@ -42,6 +42,7 @@ class _Started:
     async def connect(self) -> GatewayClient:
         await self.gateway.listening.wait()
         self.client = await GatewayClient.connect(*self.gateway.link.udp_address)
+        self.client.clock = loop_ns
         return self.client
 
     async def kill(self) -> None:
@@ -70,12 +71,13 @@ async def _drive(client: GatewayClient, seconds: float) -> None:
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_a_killed_gateway_is_replaced_by_one_that_starts_disengaged() -> None:
     channel = f"restart-{uuid.uuid4().hex}"
-    vehicle_bus = can.Bus(interface="virtual", channel=channel)
+    vehicle_bus = LoopBus(channel)
     ecu = SimEcu(build_platform(CONFIG, lambda f: None).mapping)  # type: ignore[attr-defined]
     stop_vehicle = asyncio.Event()
-    vehicle = asyncio.create_task(serve(vehicle_bus, ecu, stop_vehicle))
+    vehicle = asyncio.create_task(serve(vehicle_bus, ecu, stop_vehicle, clock=loop_ns))
     first = second = None
     try:
         first = _Started(channel)

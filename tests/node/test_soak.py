@@ -13,9 +13,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "soak.py"
 
 
+@pytest.mark.slow
 def test_soak_accounts_for_every_frame_and_keeps_memory_flat() -> None:
     run = subprocess.run(
         [sys.executable, str(BENCH), "30", "--json"],
