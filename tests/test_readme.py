@@ -27,5 +27,11 @@ def test_readme_example() -> None:
 
 def test_readme_test_command_is_what_ci_runs() -> None:
     ci = (README.parent / ".ci" / "run").read_text()
-    assert "make test" in README.read_text()
-    assert ci.strip().splitlines()[-1] == "make test"
+    readme = README.read_text()
+    assert "make test" in readme
+    commands = [
+        line for line in ci.strip().splitlines() if not line.startswith(("#", "set ", "cd "))
+    ]
+    # The README's test command, as it gives it, then the real-time tier it names.
+    assert commands == ["make test", "make test-slow"]
+    assert "`make test-slow`" in readme
