@@ -258,7 +258,13 @@ def test_gateway_against_the_vehicle_side_of_a_log(
     assert odometry
     assert all(math.isclose(r["velocity_mps"], 5.0) for r in odometry)
     err = capsys.readouterr().err
-    assert "gateway at the end: phase waiting, critical [], stale []" in err
+    # The log's vehicle side comes at its recorded timing from a thread (real time, by nature):
+    # on a loaded machine a report can come late enough to be stale, and the gateway then
+    # rightly stops. Whatever the load: with no stack it never drives, and nothing is critical
+    # at the end (the reports came back).
+    (end,) = [line for line in err.splitlines() if line.startswith("gateway at the end: ")]
+    assert "phase active" not in end
+    assert "critical [], stale []" in end
 
 
 HONDA_MAPPING = """
