@@ -47,8 +47,10 @@ _LIT = (Headlight.ON, Headlight.HIGH)
 class _BusMonitor(can.Listener):
     """A listener that decodes every frame with a DBC and hands it to the rules.
 
-    Subclasses say which messages are the gateway's (``_ours``) and the vehicle's
-    (``_theirs``), and check them (``_check``) or take them in (``_report``).
+    Subclasses say which messages are the gateway's (``prefix_ours``) and the vehicle's
+    (``prefix_theirs``), set what they believe of the vehicle before any frame
+    (``_start_state``), and check the gateway's frames (``_check``) or take the vehicle's in
+    (``_report``).
     """
 
     prefix_ours = ""
@@ -74,6 +76,7 @@ class _BusMonitor(can.Listener):
         """Frames another node sent on purpose (a test of a second sender)."""
         self._lock = threading.Lock()
         self._counters: dict[int, int] = {}
+        self._start_state(config)  # before the first frame can arrive
         self._bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
         if channel is not None:
@@ -123,6 +126,9 @@ class _BusMonitor(can.Listener):
             self._fail(message, f"counter {last} -> {counter}")
         self._counters[message.frame_id] = counter
 
+    def _start_state(self, config: Config) -> None:
+        raise NotImplementedError
+
     def _report(self, name: str, values: dict[str, object]) -> None:
         raise NotImplementedError
 
@@ -138,18 +144,12 @@ class SafetyMonitor(_BusMonitor):
     prefix_ours = "VGW_"
     prefix_theirs = "VEH_"
 
-    def __init__(
-        self,
-        channel: str | None,
-        config: Config,
-        dbc: Path,
-        open_bus: Callable[[str], can.BusABC] | None = None,
-    ) -> None:
+    def _start_state(self, config: Config) -> None:
+        del config
         self._velocity = 0.0
         self._gear: int = Gear.PARK
         self._wiper: int = Wiper.OFF
         self._headlight: int = Headlight.OFF
-        super().__init__(channel, config, dbc, open_bus)
 
     def _report(self, name: str, values: dict[str, object]) -> None:
         if name == "VEH_Odometry":
@@ -239,18 +239,11 @@ class RaptorMonitor(_BusMonitor):
     prefix_ours = "AKit_"
     prefix_theirs = "DBW_"
 
-    def __init__(
-        self,
-        channel: str | None,
-        config: Config,
-        dbc: Path,
-        open_bus: Callable[[str], can.BusABC] | None = None,
-    ) -> None:
+    def _start_state(self, config: Config) -> None:
         self.steering_ratio = config.platform.steering_ratio or RAPTOR_STEERING_RATIO
         self._speed = 0.0
         self._gear: int = Gear.PARK
         self._low_beam_on = False
-        super().__init__(channel, config, dbc, open_bus)
 
     def _report(self, name: str, values: dict[str, object]) -> None:
         if name == "DBW_Misc":
