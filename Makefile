@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench mutation clean
+.PHONY: demo test test-slow test-kernel bench mutation clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -m venv $(VENV) || { echo "error: '$(PYTHON) -m venv' failed; on Debian install python3-venv" >&2; exit 1; }
@@ -20,13 +20,20 @@ test: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy --strict vigateway
 	$(BIN)/coverage erase
-	$(BIN)/coverage run -m pytest -m "not slow"
+	$(BIN)/coverage run -m pytest -m "not slow and not kernel"
 	$(BIN)/coverage report --include='vigateway/safety/*' --fail-under=100
 	$(BIN)/coverage report --fail-under=90
 
 # The real-time tier (the soak): CI runs it after `make test`.
 test-slow: $(STAMP)
 	$(BIN)/pytest -m slow
+
+# The kernel tier (tests/kernel): the gateway on the real Linux CAN stack with can-utils as
+# peers; in a VM (virtme-ng, qemu) where this machine's kernel cannot make vcan interfaces.
+# The VM's system packages: tests/kernel/install-vm.sh (CI runs it first).
+test-kernel: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[kernel]'
+	$(BIN)/python -m tests.kernel.vm
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_safety.py

@@ -6,12 +6,20 @@ import asyncio
 import errno
 import socket
 import uuid
+from pathlib import Path
 
 import can
 import pytest
 
 from tests.node.faultbus import BusFaults, opener
-from vigateway.bus import BusReader, BusSettings, ManagedBus, error_number, open_bus
+from vigateway.bus import (
+    BusReader,
+    BusSettings,
+    ManagedBus,
+    error_number,
+    interface_down,
+    open_bus,
+)
 from vigateway.errors import BusError
 
 FRAME = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))
@@ -66,6 +74,46 @@ def test_a_gone_interface_is_not_retried_and_reopens() -> None:
     finally:
         bus.shutdown()
         listener.shutdown()
+
+
+def test_a_down_socketcan_interface_is_told_from_its_flags(tmp_path: Path) -> None:
+    (tmp_path / "can0").mkdir()
+    (tmp_path / "can0" / "flags").write_text("0x1002\n")  # IFF_UP clear (a raw socket binds)
+    (tmp_path / "can1").mkdir()
+    (tmp_path / "can1" / "flags").write_text("0x40081\n")  # up
+    (tmp_path / "can2").mkdir()
+    (tmp_path / "can2" / "flags").write_text("up\n")  # not the kernel's: cannot tell
+    down = BusSettings(interface="socketcan", channel="can0")
+    assert interface_down(down, tmp_path) == "interface can0 is down"
+    assert interface_down(BusSettings(interface="socketcan", channel="can1"), tmp_path) is None
+    assert interface_down(BusSettings(interface="socketcan", channel="can2"), tmp_path) is None
+    assert interface_down(BusSettings(interface="socketcan", channel="gone"), tmp_path) is None
+    assert interface_down(BusSettings(interface="virtual", channel="can0"), tmp_path) is None
+    for name in ("../can0", "can0/..", "a" * 16, ""):  # never a path out of the folder
+        assert interface_down(BusSettings(interface="socketcan", channel=name), tmp_path) is None
+
+
+def test_a_reopen_refuses_an_interface_that_is_still_down() -> None:
+    opened: list[can.BusABC] = []
+    why: list[str | None] = ["interface can0 is down"]
+
+    def open_virtual() -> can.BusABC:
+        opened.append(can.Bus(interface="virtual", channel=f"bus-{uuid.uuid4().hex}"))
+        return opened[-1]
+
+    bus = ManagedBus(open_virtual, down=lambda: why[0])
+    try:
+        bus.mark_gone()
+        with pytest.raises(BusError, match="interface can0 is down"):
+            bus.reopen()
+        assert bus.gone
+        assert len(opened) == 1  # not reopened, the old bus kept until it can be replaced
+        why[0] = None
+        bus.reopen()
+        assert not bus.gone
+        assert len(opened) == 2
+    finally:
+        bus.shutdown()
 
 
 def test_a_closed_bus_is_gone() -> None:

@@ -19,11 +19,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
+import re
 import threading
 import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import can
 
@@ -57,6 +59,27 @@ def open_bus(settings: BusSettings) -> can.BusABC:
         raise BusError(msg) from err
 
 
+_IFF_UP = 0x1
+_SYSFS_NET = Path("/sys/class/net")
+_IFNAME = re.compile(r"[A-Za-z0-9_.:-]{1,15}")  # the kernel's names: at most 15 characters
+
+
+def interface_down(settings: BusSettings, sysfs: Path = _SYSFS_NET) -> str | None:
+    """Why a SocketCAN interface cannot carry frames now (it is down), or None.
+
+    A raw CAN socket binds to a down interface without complaint and fails only when it sends
+    or receives: a reopen checks this first, so that a down interface is not "reopened" in a
+    loop. None where it cannot tell (another interface type, no such file): the bus says.
+    """
+    if settings.interface != "socketcan" or not _IFNAME.fullmatch(settings.channel):
+        return None
+    try:
+        flags = int((sysfs / settings.channel / "flags").read_text().strip(), 16)
+    except (OSError, ValueError):
+        return None
+    return None if flags & _IFF_UP else f"interface {settings.channel} is down"
+
+
 def error_number(err: BaseException) -> int | None:
     """The OS error number behind a python-can or OS error, if there is one."""
     if isinstance(err, can.CanError) and err.error_code is not None:
@@ -79,19 +102,17 @@ class ManagedBus:
         *,
         retries: int = 3,
         retry_delay_s: float = 0.00025,
+        down: Callable[[], str | None] = lambda: None,
     ) -> None:
+        """``down`` says why a reopen would not carry frames yet (:func:`interface_down`)."""
         self._opener = opener
+        self._down = down
         self.retries = retries
         self.retry_delay_s = retry_delay_s
         self.counts: Counter[str] = Counter()
         self.gone = False
         """The interface went away: reopen before sending or receiving again."""
         self.bus = opener()
-
-    @classmethod
-    def open(cls, settings: BusSettings, *, retries: int = 3, retry_ms: float = 0.25) -> ManagedBus:
-        """Open the bus the settings name (BusError if it cannot be opened)."""
-        return cls(lambda: open_bus(settings), retries=retries, retry_delay_s=retry_ms / 1000)
 
     def __call__(self, frame: can.Message) -> None:
         """Send one frame, retrying a refusal up to ``retries`` times; BusError if it failed."""
@@ -126,6 +147,9 @@ class ManagedBus:
 
     def reopen(self) -> None:
         """Close the old bus and open a new one (BusError if it cannot be opened yet)."""
+        why = self._down()
+        if why is not None:
+            raise BusError(why)
         with contextlib.suppress(Exception):
             self.bus.shutdown()
         self.bus = self._opener()

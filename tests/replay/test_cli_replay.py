@@ -15,12 +15,11 @@ import pytest
 
 from vigateway.cli import main
 
-from .logs import vehicle_log
+from .logs import REALDATA, honda_readonly, vehicle_log
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "vigateway_dbw.dbc"
 DB = cantools.database.load_file(str(DBC))
-REALDATA = ROOT.parent / "shared" / "realdata"
 
 MIXED = """\
 (1733000000.000100) can0 200#E803000000000000
@@ -267,47 +266,8 @@ def test_gateway_against_the_vehicle_side_of_a_log(
     assert "critical [], stale []" in end
 
 
-HONDA_MAPPING = """
-# A read-only view of a 2019 Honda Civic (opendbc's DBC): enough to replay a recording.
-[platform]
-name = "honda_civic_readonly"
-dbc = "{dbc}"
-wheelbase_m = 2.7
-steering_ratio = 15.3
-
-[[rx]]
-message = "ENGINE_DATA"
-cycle_ms = 10
-counter = "COUNTER"
-signals.XMISSION_SPEED = {{ field = "odometry.velocity_mps", scale = 3.6 }}
-
-[[rx]]
-message = "STEERING_SENSORS"
-cycle_ms = 10
-counter = "COUNTER"
-[rx.signals.STEER_ANGLE]
-field = "odometry.front_wheel_angle_rad"
-steering_ratio = true
-degrees = true
-"""
-
-
-def _honda(tmp_path: Path) -> tuple[Path, Path]:
-    log = REALDATA / "candump_real" / "honda_civic_typeR_2019__candump-2023-01-19_131743.log"
-    dbc = REALDATA / "opendbc" / "cantools_patched"
-    dbc = dbc / "honda_civic_hatchback_ex_2017_can_generated.patched.dbc"
-    if not log.exists() or not dbc.exists():
-        pytest.skip("the shared real data (a Honda log and opendbc's DBC) is absent")
-    (tmp_path / "honda.toml").write_text(HONDA_MAPPING.format(dbc=dbc.as_posix()))
-    config = tmp_path / "honda_config.toml"
-    config.write_text(
-        '[platform]\nname = "dbc"\nmapping = "honda.toml"\n[watchdog]\nstartup_timeout_ms = 500\n'
-    )
-    return log, config
-
-
 def test_vi_and_gateway_on_a_real_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    log, config = _honda(tmp_path)
+    log, config = honda_readonly(tmp_path)
     assert main(["replay", "vi", str(log), "--config", str(config)]) == 0
     records = _jsonl(capsys.readouterr().out)
     odometry = [r for r in records if r["type"] == "vehicle_odometry"]

@@ -76,7 +76,10 @@ async def open_system(  # noqa: PLR0913 (the parts a caller may bring)
     settings = bus or config_bus(config)
     b = config.bus
     managed = ManagedBus(
-        lambda: open_bus(settings), retries=b.send_retries, retry_delay_s=b.send_retry_ms / 1000
+        lambda: open_bus(settings),
+        retries=b.send_retries,
+        retry_delay_s=b.send_retry_ms / 1000,
+        down=lambda: buses.interface_down(settings),
     )
     vehicle_bus: can.BusABC | None = None
     sim_task: asyncio.Task[None] | None = None
