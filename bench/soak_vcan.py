@@ -1,7 +1,7 @@
 """Soak on the kernel's bus against python-can's virtual bus, in the same run, as processes.
 
     python -m tests.kernel.vm --run .venv/bin/python bench/soak_vcan.py [SECONDS]  # in a VM
-    .venv/bin/python bench/soak_vcan.py [SECONDS]          # where vcan can be made (root)
+    .venv/bin/python bench/soak_vcan.py [SECONDS [BUS...]]  # where vcan can be made (root)
 
 Three runs of SECONDS (default 120) each, the stack in this process sending Ackermann commands
 at 100 Hz over the UDP link after one engage, as ``bench/soak.py`` does:
@@ -36,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.kernel.rig import (  # the kernel tier's machinery, from the source tree
     ROOT,
     SLOW,
+    VCAN0,
     drive,
     engage,
     gateway,
@@ -56,8 +57,8 @@ async def _run(kind: str, seconds: float, workdir: Path) -> dict[str, Any]:
                 gw, client = await gateway(procs, f"soak-{kind}", workdir, config=SIM)
             else:
                 bus = stack.enter_context(vcan())
-                await vehicle(procs, bus, workdir)
-                gw, client = await gateway(procs, bus, workdir)
+                await vehicle(procs, bus, workdir, config=VCAN0)  # its deadlines as they are
+                gw, client = await gateway(procs, bus, workdir, config=VCAN0)
                 if kind == "vcan+flood":
                     gap = str(max(1, round(SLOW)))
                     await peer(
@@ -87,8 +88,10 @@ async def _run(kind: str, seconds: float, workdir: Path) -> dict[str, Any]:
                     if m["type"] != "status":
                         continue
                     phases[m["phase"]] += 1
-                    if m["phase"] == "stopping" and last_phase != "stopping":
-                        stops.append(f"{m['reason']} at {loop.time() - start:.1f} s")
+                    stopped = ("stopping", "holding")
+                    if m["phase"] in stopped and last_phase not in stopped:
+                        why = ", ".join([m["reason"], *m["critical"], *m["stale_reports"]])
+                        stops.append(f"{why} at {loop.time() - start:.1f} s")
                     last_phase = m["phase"]
                 deadline += 0.01
                 await asyncio.sleep(max(0.0, deadline - loop.time()))
@@ -100,7 +103,7 @@ async def _run(kind: str, seconds: float, workdir: Path) -> dict[str, Any]:
         "bus": kind,
         "seconds": seconds,
         "commands_sent": sent,
-        "accepted": sum(e.get("accepted", 0) for e in summaries),
+        "accepted": summaries[-1].get("accepted", 0) if summaries else 0,  # a running total
         "phases": dict(phases),
         "stops": stops,
         "latency_p50_ms": round(statistics.median(p50) / 1000, 1) if p50 else None,
@@ -108,9 +111,12 @@ async def _run(kind: str, seconds: float, workdir: Path) -> dict[str, Any]:
     }
 
 
-async def _main(seconds: float) -> None:
+KINDS = ("virtual", "vcan", "vcan+flood")
+
+
+async def _main(seconds: float, kinds: list[str]) -> None:
     with tempfile.TemporaryDirectory(prefix="vigateway-soak-") as tmp:
-        for kind in ("virtual", "vcan", "vcan+flood"):
+        for kind in kinds:
             workdir = Path(tmp) / kind.replace("+", "-")
             workdir.mkdir()
             r = await _run(kind, seconds, workdir)
@@ -133,7 +139,8 @@ def main() -> int:
             file=sys.stderr,
         )
         return 2
-    asyncio.run(_main(float(sys.argv[1]) if len(sys.argv) > 1 else 120.0))
+    kinds = [k for k in sys.argv[2:] if k in KINDS] or list(KINDS)
+    asyncio.run(_main(float(sys.argv[1]) if len(sys.argv) > 1 else 120.0, kinds))
     return 0
 
 

@@ -18,6 +18,7 @@ import contextlib
 import itertools
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -46,6 +47,39 @@ SLOW = float(os.environ.get("VIGATEWAY_KERNEL_SLOW", "1"))
 
 _TOOLS = ("ip", "tc", "candump", "cansend", "cangen", "canplayer", "cangw")
 _names = itertools.count()
+
+
+def tier_config(workdir: Path) -> Path:
+    """``configs/vcan0.toml`` as it is; under emulation, with its deadlines stretched.
+
+    Under software emulation the gateway, the vehicle and the stack are each about 17 times
+    slower, and a 20 ms report more than 60 ms late (three cycles: stale, a critical stop) or
+    a command gap over 200 ms happens every minute or so with no fault at all
+    (``bench/soak_vcan.py``). The tier tests the kernel's paths, not the VM's timing: there,
+    every report's deadline and the command timeout are ``SLOW`` times longer.
+    """
+    if SLOW == 1:
+        return VCAN0
+    reference = ROOT / "vigateway" / "platforms" / "mappings" / "reference.toml"
+    head, *reports = reference.read_text().split("[[rx]]\n")
+    stretched = [
+        re.sub(
+            r"^cycle_ms = (\d+)$",
+            lambda m: f"{m[0]}\nstale_after_ms = {3 * int(m[1]) * SLOW:g}",
+            block,
+            count=1,
+            flags=re.MULTILINE,
+        )
+        for block in reports
+    ]
+    mapping = workdir / "reference-stretched.toml"
+    mapping.write_text("[[rx]]\n".join([head, *stretched]))
+    config = workdir / "vcan0-stretched.toml"
+    text = VCAN0.read_text().replace(
+        'name = "reference"\n', f'name = "reference"\nmapping = "{mapping.as_posix()}"\n', 1
+    )
+    config.write_text(f"{text}\n[watchdog]\ncommand_timeout_ms = {200 * SLOW:g}\n")
+    return config
 
 
 def seconds(s: float) -> float:
@@ -244,7 +278,7 @@ async def gateway(
     channel: str,
     workdir: Path,
     *extra: str,
-    config: Path = VCAN0,
+    config: Path | None = None,
     wait_ready: bool = True,
 ) -> tuple[Process, GatewayClient]:
     """``vigateway run`` on ``channel`` and a subscribed client of its link, once it is ready
@@ -254,7 +288,7 @@ async def gateway(
         "vigateway",
         "run",
         "--config",
-        str(config),
+        str(config or tier_config(workdir)),
         "--channel",
         channel,
         "--port",
@@ -273,14 +307,16 @@ async def gateway(
     return gw, client
 
 
-async def vehicle(procs: list[Process], channel: str, workdir: Path, *extra: str) -> Process:
+async def vehicle(
+    procs: list[Process], channel: str, workdir: Path, *extra: str, config: Path | None = None
+) -> Process:
     """``vigateway sim`` on ``channel``, started (its first report sent)."""
     sim = await Process.start(
         "vehicle",
         "vigateway",
         "sim",
         "--config",
-        str(VCAN0),
+        str(config or tier_config(workdir)),
         "--channel",
         channel,
         *extra,

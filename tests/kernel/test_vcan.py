@@ -110,12 +110,10 @@ async def test_cansend_of_a_command_id_is_a_second_sender(tmp_path: Path) -> Non
 
 
 async def test_a_cangen_flood_of_other_ids_stops_nothing(tmp_path: Path) -> None:
-    # Five seconds of the flood, on any machine: under emulation the gateway alone, with no
-    # flood, misses a 60 ms report deadline now and then over minutes (bench/soak_vcan.py).
     flood_s = 5.0
     # 1,000 frames/s on a real machine, 50 under emulation (as heavy for the emulated gateway
     # as about 850 frames/s natively): what the VM carries beside the gateway, the vehicle and
-    # the stack (250 frames/s starved the gateway there: late commands, late reports).
+    # the stack (at 250 frames/s, commands and reports came late by the config's own deadlines).
     gap_ms = max(1, round(SLOW))
     with vcan() as bus:
         async with processes() as procs:
@@ -149,7 +147,7 @@ async def test_a_cangen_flood_of_other_ids_stops_nothing(tmp_path: Path) -> None
             async with streaming(client) as gap:
                 await moving(client)
                 client.drain()
-                await asyncio.sleep(flood_s)  # driving in the flood (not stretched: see above)
+                await asyncio.sleep(flood_s)  # driving in the flood
                 statuses = [m for m in client.drain() if m["type"] == "status"]
             await flood.stop(signal.SIGINT)
             await dump.stop(signal.SIGINT)
