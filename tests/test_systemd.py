@@ -118,3 +118,19 @@ def test_network_files(name: str, section: str, key: str, value: str) -> None:
     parser = configparser.ConfigParser(strict=False, interpolation=None)
     parser.read(SYSTEMD / name)
     assert parser[section][key] == value
+
+
+def test_the_units_exposure_is_at_most_two(tmp_path: Path) -> None:
+    """``systemd-analyze security``'s score of the unit as installed (offline: no manager)."""
+    analyze = _tool("systemd-analyze")
+    unit = tmp_path / "vigateway@vcan0.service"
+    unit.write_text(TEMPLATE.read_text())
+    result = subprocess.run(
+        [analyze, "security", "--offline=true", "--no-pager", str(unit)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    line = next(ln for ln in result.stdout.splitlines() if "Overall exposure level" in ln)
+    score = float(line.split(":", 1)[1].split()[0])
+    assert score <= 2.0, line
