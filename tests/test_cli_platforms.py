@@ -77,7 +77,9 @@ def test_sim_serves_reports_on_a_virtual_bus(
     channel = f"sim-{uuid.uuid4().hex}"
     listener = can.Bus(interface="virtual", channel=channel)
     try:
-        args = ["sim", "--config", str(ROOT / "configs" / "sim.toml"), "--channel", channel]
+        # python-can's short options, as `run` takes them, over a SocketCAN config.
+        args = ["sim", "--config", str(ROOT / "configs" / "vcan0.toml"), "-i", "virtual"]
+        args += ["-c", channel]
         assert main([*args, "--duration", "0.3", "--silent", "VEH_WheelSpeeds"]) == 0
         ids = set()
         while (frame := listener.recv(timeout=0)) is not None:

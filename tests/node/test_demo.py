@@ -34,5 +34,6 @@ def test_demo_tells_the_whole_story(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert {f.arbitration_id for f in frames} >= {0x100, 0x102, 0x200, 0x201, 0x202}
     assert any(not f.is_rx for f in frames)
     assert any(f.is_rx for f in frames)
+    assert {f.channel for f in frames} == {"vigateway"}  # the demo's bus, not a made-up vcan0
     if has_matplotlib:
         assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -196,7 +196,7 @@ async def _script(run: _Run) -> dict[str, float]:
 
 async def run_demo(config: Config, out: TextIO, record: str | None, plot: str | None) -> int:
     """Run the scripted demo; return the exit status."""
-    recorder = Recorder(record, "vcan0") if record else None
+    recorder = Recorder(record, config.bus.channel) if record else None  # the bus it is on
     try:
         async with local_system(config, recorder=recorder) as system:
             run = _Run(system, out)

@@ -34,3 +34,11 @@ def add_log_options(parser: argparse.ArgumentParser) -> None:
     """The options of every ``replay`` subcommand that reads logs."""
     parser.add_argument("--strict", action="store_true", help="a malformed line is an error")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """The config and python-can's bus options over it (``run`` and ``sim`` alike)."""
+    parser.add_argument("--config", required=True, metavar="FILE", help="the config file (TOML)")
+    parser.add_argument("-i", "--interface", help="python-can interface (default: the config's)")
+    parser.add_argument("-c", "--channel", help="bus channel, e.g. vcan0 (default: the config's)")
+    parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")

@@ -12,21 +12,13 @@ import msgspec
 
 from vigateway import log
 from vigateway.bus import BusSettings
-from vigateway.cli.options import port_number
+from vigateway.cli.options import add_bus_arguments, port_number
 from vigateway.config import Config, load_config
 from vigateway.files import check_output_path
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
 from vigateway.node.system import open_system
-
-
-def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    """python-can's bus options, over the config's."""
-    parser.add_argument("--config", required=True, metavar="FILE")
-    parser.add_argument("-i", "--interface", help="python-can interface (default: the config's)")
-    parser.add_argument("-c", "--channel", help="bus channel, e.g. vcan0 (default: the config's)")
-    parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
 
 
 def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -16,6 +16,7 @@ import sys
 import can
 
 from vigateway.bus import BusSettings, open_bus
+from vigateway.cli.options import add_bus_arguments
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
 from vigateway.platforms.dbc import DbcPlatform
@@ -33,10 +34,7 @@ _FAULTS = {
 def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``sim``."""
     parser = subparsers.add_parser("sim", help="run the simulated vehicle on a bus")
-    parser.add_argument("--config", required=True, metavar="FILE")
-    parser.add_argument("--interface", help="python-can interface (default: the config's)")
-    parser.add_argument("--channel", help="bus channel, e.g. vcan0 (default: the config's)")
-    parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
+    add_bus_arguments(parser)
     parser.add_argument(
         "--duration", type=float, metavar="S", help="stop after S seconds (default: run until ^C)"
     )
