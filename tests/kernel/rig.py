@@ -382,12 +382,21 @@ async def status(
 
 
 async def moving(client: GatewayClient, above_mps: float = 1.0) -> dict[str, Any]:
-    """Engage, stream commands until the car goes faster than ``above_mps`` (call inside a
-    :func:`streaming`)."""
-    engage(client)
-    return await client.wait_for(
-        "vehicle_odometry", lambda o: o["velocity_mps"] > above_mps, timeout=seconds(15)
-    )
+    """Engage and wait until the car goes faster than ``above_mps`` (call inside a
+    :func:`streaming`). The engage is asked again every second until then, as a stack that
+    wants to drive does: under emulation the simulated vehicle's own command timeout can drop
+    it out of by-wire before it ever moved, and the gateway then waits for a new engage."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + seconds(15)
+    while True:
+        engage(client)
+        try:
+            return await client.wait_for(
+                "vehicle_odometry", lambda o: o["velocity_mps"] > above_mps, timeout=1.0
+            )
+        except TimeoutError:
+            if loop.time() > end:
+                raise
 
 
 def read_log(path: Path) -> list[can.Message]:

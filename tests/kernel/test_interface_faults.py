@@ -14,6 +14,8 @@ CAN gateway (``can-gw``), so that only the gateway's interface fails, as on a ca
 from __future__ import annotations
 
 import asyncio
+import contextlib
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -67,24 +69,30 @@ async def _resumes_only_after_engage(client: GatewayClient) -> None:
     await status(client, lambda s: s["phase"] == "active" and s["engaged"], seconds(10))
 
 
-async def test_interface_down_then_up(tmp_path: Path) -> None:
+@contextlib.asynccontextmanager
+async def _driving_across_vxcan(workdir: Path) -> AsyncIterator[tuple[str, GatewayClient]]:
+    """The gateway on one end of a vxcan pair, the vehicle on the other, the car moving; yields
+    the gateway's interface and the stack's client (still streaming)."""
     with vxcan() as (near, far):
         async with processes() as procs:
-            await vehicle(procs, far, tmp_path)
-            _gw, client = await gateway(procs, near, tmp_path)
+            await vehicle(procs, far, workdir)
+            _gw, client = await gateway(procs, near, workdir)
             async with streaming(client):
                 await moving(client)
-                sh("ip", "link", "set", near, "down")
-                await _bus_error_stop(client, "gone")
-                # A raw socket binds to a down interface: the reopen waits for it to be up.
-                down = await status(
-                    client, lambda s: _counter(s, "bus_reopen_failed") >= 2, seconds(10)
-                )
-                assert _counter(down, "bus_reopened") == 0, down["counters"]
-                sh("ip", "link", "set", near, "up")
-                back = await status(client, lambda s: _counter(s, "bus_reopened") >= 1, seconds(10))
-                assert _counter(back, "bus_gone") == 1, back["counters"]
-                await _resumes_only_after_engage(client)
+                yield near, client
+
+
+async def test_interface_down_then_up(tmp_path: Path) -> None:
+    async with _driving_across_vxcan(tmp_path) as (near, client):
+        sh("ip", "link", "set", near, "down")
+        await _bus_error_stop(client, "gone")
+        # A raw socket binds to a down interface: the reopen waits for it to be up.
+        down = await status(client, lambda s: _counter(s, "bus_reopen_failed") >= 2, seconds(10))
+        assert _counter(down, "bus_reopened") == 0, down["counters"]
+        sh("ip", "link", "set", near, "up")
+        back = await status(client, lambda s: _counter(s, "bus_reopened") >= 1, seconds(10))
+        assert _counter(back, "bus_gone") == 1, back["counters"]
+        await _resumes_only_after_engage(client)
 
 
 async def test_interface_removed_then_back(tmp_path: Path) -> None:
@@ -109,19 +117,14 @@ async def test_interface_removed_then_back(tmp_path: Path) -> None:
 
 
 async def test_a_tx_queue_that_refuses_frames(tmp_path: Path) -> None:
-    with vxcan() as (near, far):
-        async with processes() as procs:
-            await vehicle(procs, far, tmp_path)
-            _gw, client = await gateway(procs, near, tmp_path)
-            async with streaming(client):
-                await moving(client)
-                # About 8 frames/s pass the filter; the gateway sends about 110: the rest are
-                # refused with ENOBUFS, retried, then failed cycles in a row are critical.
-                tbf = ("tbf", "rate", "1kbit", "burst", "32", "limit", "32")
-                sh("tc", "qdisc", "add", "dev", near, "root", *tbf)
-                stop = await _bus_error_stop(client, "send_failing")
-                assert _counter(stop, "tx_retry") > 0, stop["counters"]
-                assert _counter(stop, "tx_failed") > 0, stop["counters"]
-                assert _counter(stop, "bus_gone") == 0, stop["counters"]
-                sh("tc", "qdisc", "del", "dev", near, "root")
-                await _resumes_only_after_engage(client)
+    async with _driving_across_vxcan(tmp_path) as (near, client):
+        # About 8 frames/s pass the filter; the gateway sends about 110: the rest are
+        # refused with ENOBUFS, retried, then failed cycles in a row are critical.
+        tbf = ("tbf", "rate", "1kbit", "burst", "32", "limit", "32")
+        sh("tc", "qdisc", "add", "dev", near, "root", *tbf)
+        stop = await _bus_error_stop(client, "send_failing")
+        assert _counter(stop, "tx_retry") > 0, stop["counters"]
+        assert _counter(stop, "tx_failed") > 0, stop["counters"]
+        assert _counter(stop, "bus_gone") == 0, stop["counters"]
+        sh("tc", "qdisc", "del", "dev", near, "root")
+        await _resumes_only_after_engage(client)
