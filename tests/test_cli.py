@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
+from collections.abc import Iterator
 
 import pytest
 
-from vigateway.cli import main
+from vigateway.cli import build_parser, main
 
 
 def test_demo_shows_every_behaviour(capsys: pytest.CaptureFixture[str]) -> None:
@@ -55,3 +57,22 @@ def test_closed_pipe_is_not_an_error() -> None:
     )
     assert proc.stdout.startswith("vigateway explain")
     assert proc.stderr == ""
+
+
+def _parsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                yield from _parsers(sub)
+
+
+def test_every_config_option_says_what_it_is() -> None:
+    configs = [
+        (parser.prog, action)
+        for parser in _parsers(build_parser())
+        for action in parser._actions
+        if "--config" in action.option_strings
+    ]
+    assert len(configs) >= 7  # run, sim, check, demo, explain, replay vi, replay gateway
+    assert [prog for prog, action in configs if not action.help] == []

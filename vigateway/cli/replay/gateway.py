@@ -29,7 +29,9 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     """Register ``replay gateway``."""
     gw = sub.add_parser("gateway", help="the gateway against the vehicle side of a log")
     gw.add_argument("logs", nargs="+", metavar="LOG")
-    gw.add_argument("--config", required=True, metavar="FILE")
+    gw.add_argument(
+        "--config", required=True, metavar="FILE", help="the gateway's config (its platform)"
+    )
     gw.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
     gw.add_argument("--speed", type=float, default=1.0)
     gw.add_argument("--out", metavar="JSONL", help="what the gateway reported (default: stdout)")

@@ -17,7 +17,9 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     """Register ``replay vi``."""
     vi = sub.add_parser("vi", help="a log through a vehicle mapping: the vehicle-interface view")
     vi.add_argument("logs", nargs="+", metavar="LOG")
-    vi.add_argument("--config", required=True, metavar="FILE")
+    vi.add_argument(
+        "--config", required=True, metavar="FILE", help="the config whose mapping reads the log"
+    )
     vi.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
     vi.add_argument("--out", metavar="OUT", help="JSONL file, or a directory for Parquet")
     vi.add_argument("--format", choices=("jsonl", "parquet"), default=None)
