@@ -1,7 +1,7 @@
 """The gateway and the simulated vehicle as separate processes on the kernel's ``vcan``.
 
 A drive, then the stack falls silent: the stale-command stop with hazards. ``candump -L``
-records the whole session from outside; the frames, decoded with cantools, satisfy the safety
+records the whole run from outside; the frames, decoded with cantools, satisfy the safety
 monitor's rules, and the gateway's own ``--record`` log holds the same frames. Then the peers
 that are not vigateway: ``cansend`` of one of the gateway's command ids (a second sender: the
 critical stop) and ``cangen`` flooding other ids (no stop).
