@@ -8,7 +8,8 @@ UDP link, as a stack would. Nothing here needs more than the kernel's CAN module
 can-utils and the right to create interfaces (root, or ``CAP_NET_ADMIN``).
 
 Under software emulation (the VM of ``make test-kernel``) everything runs about 17 times
-slower: ``VIGATEWAY_KERNEL_SLOW`` (the VM runner sets it) stretches every wait of the tier.
+slower: ``VIGATEWAY_KERNEL_SLOW`` (the VM runner sets it) stretches every wait of the tier, and
+the gateway's deadlines with them (:func:`tier_config`).
 """
 
 from __future__ import annotations
