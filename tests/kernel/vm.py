@@ -79,7 +79,17 @@ def main(args: list[str]) -> int:
         vm.append("--disable-kvm")
     vm += ["--overlay-rwdir", str(ROOT), "--rwdir", str(logs), "--exec", inside]
     print(f"in a VM ({kernel.name}, {'KVM' if kvm else 'emulated'})", file=sys.stderr)
-    code = subprocess.run(vm, env={**os.environ, "PATH": path}, check=False).returncode
+    # The VM's console comes through a pipe: qemu reopens a file given as its standard output
+    # and truncates it, which would lose what a CI log held before the tier ran.
+    with subprocess.Popen(
+        vm, env={**os.environ, "PATH": path}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    ) as proc:
+        out = proc.stdout
+        assert out is not None
+        for chunk in iter(lambda: out.read1(65536), b""):
+            sys.stdout.buffer.write(chunk)
+            sys.stdout.buffer.flush()
+    code = proc.returncode
     print(f"exit status {code}; files and logs of the tests: {logs}/tests", file=sys.stderr)
     return code
 
