@@ -86,7 +86,7 @@ def main(args: list[str]) -> int:
     ) as proc:
         out = proc.stdout
         assert out is not None
-        for chunk in iter(lambda: out.read1(65536), b""):
+        for chunk in iter(lambda: os.read(out.fileno(), 65536), b""):
             sys.stdout.buffer.write(chunk)
             sys.stdout.buffer.flush()
     code = proc.returncode
