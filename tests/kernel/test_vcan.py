@@ -20,6 +20,7 @@ import pytest
 from tests.node.monitor import SafetyMonitor
 from vigateway.config import load_config
 from vigateway.messages import Blinker
+from vigateway.safety.supervisor import STANDSTILL_MPS
 
 from .rig import (
     DBC,
@@ -72,8 +73,12 @@ async def test_drive_then_the_stale_command_stop_with_hazards(tmp_path: Path) ->
             await client.wait_for(
                 "vehicle_state_report", lambda r: r["blinker"] == Blinker.HAZARD, seconds(5)
             )
+            # Standstill as the gateway judges it (it may hand back at 0.1 m/s, then the
+            # vehicle is no longer braked by wire).
             await client.wait_for(
-                "vehicle_odometry", lambda o: o["velocity_mps"] == 0.0, seconds(10)
+                "vehicle_odometry",
+                lambda o: abs(o["velocity_mps"]) <= STANDSTILL_MPS,
+                seconds(10),
             )
             assert await gw.stop() == 0, gw.tail()
             assert await sim.stop() == 0, sim.tail()
