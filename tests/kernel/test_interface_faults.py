@@ -57,9 +57,13 @@ async def _bus_error_stop(client: GatewayClient, bus_state: str) -> dict[str, An
     )
 
 
-async def _resumes_only_after_engage(client: GatewayClient) -> None:
-    """Back on the bus, disengaged; fresh commands alone do not resume; an engage does."""
-    await status(client, lambda s: s["bus"] == "ok" and not s["engaged"], seconds(10))
+async def _resumes_only_after_engage(client: GatewayClient, *, reopened: bool = True) -> None:
+    """Back on the bus (after a reopen: disengaged); fresh commands alone do not resume; an
+    engage does. Without a reopen the vehicle may have stayed engaged or dropped out on its own
+    (its command timeout, while most frames were refused): either is right."""
+    await status(
+        client, lambda s: s["bus"] == "ok" and not (reopened and s["engaged"]), seconds(10)
+    )
     client.drain()
     await asyncio.sleep(seconds(1))  # fresh commands, no engage
     statuses = [m for m in client.drain() if m["type"] == "status"]
@@ -127,4 +131,4 @@ async def test_a_tx_queue_that_refuses_frames(tmp_path: Path) -> None:
         assert _counter(stop, "tx_failed") > 0, stop["counters"]
         assert _counter(stop, "bus_gone") == 0, stop["counters"]
         sh("tc", "qdisc", "del", "dev", near, "root")
-        await _resumes_only_after_engage(client)
+        await _resumes_only_after_engage(client, reopened=False)
