@@ -7,16 +7,16 @@ import io
 import json
 import re
 import socket
-from collections import deque
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from vigateway.cli import build_parser, main
-from vigateway.cli.monitor import monitor, render
+from vigateway.cli.monitor import REASONS, SafetyReports, monitor, render
 from vigateway.cli.send import send, state_command
 from vigateway.messages import Blinker, Gear, Headlight, Wiper
+from vigateway.safety.supervisor import StopReason
 
 from .harness import loop_ns, running
 
@@ -144,55 +144,93 @@ def test_a_bad_script_line_is_named(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 
 @pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
 async def test_monitor_prints_reports_as_json_lines() -> None:
     async with running() as rig:
         host, port = rig.gateway.link.udp_address or ("", 0)
         out = io.StringIO()
-        await monitor(host, port, 1.5, out)
+        assert await monitor(host, port, 1.5, out) == 0
         kinds = {json.loads(line)["type"] for line in out.getvalue().splitlines()}
         assert {"status", "vehicle_odometry", "vehicle_state_report"} <= kinds
 
 
+@pytest.mark.asyncio
+@pytest.mark.looptime(start=1000)
+async def test_monitor_with_no_gateway_says_so() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        port = silent.getsockname()[1]
+        out, err = io.StringIO(), io.StringIO()
+        assert await monitor("127.0.0.1", port, None, out, timeout=2, err=err) == 1
+    assert out.getvalue() == ""
+    assert err.getvalue() == f"error: no gateway answered at 127.0.0.1:{port} within 2 s\n"
+
+
+def _clamp(requested: float) -> dict[str, Any]:
+    return {
+        "type": "safety_report",
+        "report": "clamp_past_threshold",
+        "field": "acceleration",
+        "requested": requested,
+        "applied": 3.0,
+    }
+
+
 def test_render_the_screen() -> None:
-    screen = render(
-        {
-            "status": {
-                "phase": "holding",
-                "engaged": True,
-                "reason": "stale_commands",
-                "critical": [],
-                "stale_reports": [],
-            },
-            "vehicle_odometry": {"velocity_mps": 0.0, "front_wheel_angle_rad": 0.01},
-            "vehicle_state_report": {
-                "gear": 1,
-                "blinker": 4,
-                "headlight": 1,
-                "wiper": 1,
-                "fuel": 75,
-                "mode": 1,
-            },
-            "platform_report": {
-                "dbw_engaged": True,
-                "driver_override": False,
-                "faults": {"brake": True},
-            },
+    reports = SafetyReports()
+    for requested in (6.0, 7.0, 8.0):
+        reports.add(_clamp(requested))
+    reports.add({**_clamp(0.9), "report": "high_frequency_content", "field": "steering"})
+    latest = {
+        "status": {
+            "phase": "holding",
+            "engaged": True,
+            "reason": "stale_commands",
+            "critical": [],
+            "stale_reports": ["vehicle_odometry"],
         },
-        deque(
-            [
-                {
-                    "report": "clamp_past_threshold",
-                    "field": "acceleration",
-                    "requested": 6.0,
-                    "applied": 3.0,
-                }
-            ]
-        ),
+        "vehicle_odometry": {"velocity_mps": 0.0, "front_wheel_angle_rad": 0.01},
+        "vehicle_state_report": {
+            "gear": 1,
+            "blinker": 4,
+            "headlight": 1,
+            "wiper": 99,
+            "fuel": 75,
+            "mode": 1,
+        },
+        "platform_report": {
+            "dbw_engaged": True,
+            "driver_override": False,
+            "faults": {"brake": True},
+        },
+    }
+    screen = render(latest, reports)
+    lines = screen.splitlines()
+    assert lines[0] == "holding, engaged: the stack fell silent  STALE vehicle_odometry"
+    assert (
+        lines[2]
+        == "gear DRIVE  blinker HAZARD  headlight OFF  wiper 99?  mode AUTONOMOUS  fuel 75%"
     )
-    assert "phase holding  engaged True  reason stale_commands" in screen
-    assert "faults brake" in screen
-    assert "clamp_past_threshold acceleration: 6.0 -> 3.0" in screen
-    assert render({}, deque()) == "waiting for the gateway ..."
+    assert "faults brake" in lines[3]
+    # one line per kind, the most recent first, with its count and last values
+    assert lines[-2:] == [
+        "      1x high_frequency_content steering: 0.9 -> 3.0",
+        "      3x clamp_past_threshold acceleration: 8.0 -> 3.0",
+    ]
+    assert "\x1b[1;31mSTALE vehicle_odometry\x1b[0m" in render(latest, reports, color=True)
+    assert render({}, SafetyReports()) == "waiting for the gateway ..."
+
+
+def test_the_safety_report_table_is_bounded() -> None:
+    reports = SafetyReports()
+    for i in range(1000):
+        reports.add({**_clamp(1.0), "field": f"f{i}"})
+    assert len(reports.lines()) == 8
+    assert reports.lines()[0].endswith("f999: 1.0 -> 3.0")
+
+
+def test_every_stop_reason_has_words() -> None:
+    assert set(REASONS) == set(StopReason)
 
 
 @pytest.mark.asyncio
