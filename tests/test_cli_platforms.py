@@ -41,11 +41,38 @@ def test_check_raptor_with_dbc(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_check_raptor_without_its_dbc_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["check", "--config", str(ROOT / "configs" / "raptor.toml")]) == 2
-    captured = capsys.readouterr()
-    assert captured.err.count("\n") == 1
-    assert captured.err.startswith("error: ")
-    assert "DBC not found" in captured.err
+    config = str(ROOT / "configs" / "raptor.toml")
+    assert main(["check", "--config", config]) == 2
+    # The key is in the config, not in the mapping that asked for a DBC.
+    assert capsys.readouterr().err == (
+        f"error: {config}: platform.dbc: /etc/vigateway/New_Eagle_DBW_3.4.3.dbc: DBC not found\n"
+    )
+
+
+def test_a_bad_dbc_given_on_the_command_line_is_named_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = str(ROOT / "configs" / "sim.toml")
+    missing = tmp_path / "none.dbc"
+    assert main(["check", "--config", config, "--dbc", str(missing)]) == 2
+    assert capsys.readouterr().err == f"error: --dbc: {missing}: DBC not found\n"
+    broken = tmp_path / "broken.dbc"
+    broken.write_text('VERSION ""\nBO_ 12 X: 8 Y\nBO_ x\n')
+    assert main(["check", "--config", config, "--dbc", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: --dbc: {broken}: not a valid DBC: ")
+    assert err.count("\n") == 1
+
+
+def test_an_unknown_platform_names_the_file_and_the_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = tmp_path / "car.toml"
+    config.write_text('[platform]\nname = "refrence"\n')
+    assert main(["check", "--config", str(config)]) == 2
+    assert capsys.readouterr().err.startswith(
+        f"error: {config}: platform.name: unknown platform 'refrence' (did you mean 'reference'?)"
+    )
 
 
 def test_check_rejects_an_unsupported_feature(

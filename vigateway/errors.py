@@ -15,6 +15,7 @@ class ConfigError(VigatewayError):
     """A configuration file is wrong: the message names the file and the key."""
 
     def __init__(self, message: str, *, path: str | None = None, key: str | None = None) -> None:
+        self.reason = message
         self.path = path
         self.key = key
         where = ": ".join(part for part in (path, key) if part)

@@ -87,7 +87,8 @@ def load_dbc(path: str | Path, *, strict: bool = True) -> cantools.database.can.
     except FileNotFoundError as err:
         raise DbcError(f"{path}: DBC not found") from err
     except Exception as err:  # cantools raises many kinds for a bad file
-        raise DbcError(f"{path}: not a valid DBC: {err}") from err
+        why = " ".join(str(err).split())  # cantools' messages may span lines
+        raise DbcError(f"{path}: not a valid DBC: {why}") from err
     if not isinstance(db, cantools.database.can.Database):  # pragma: no cover - dbc format
         raise DbcError(f"{path}: not a CAN database")
     return db

@@ -22,23 +22,36 @@ def no_bus(frame: can.Message) -> None:
 def build_platform(config: Config, send: FrameSender, dbc: str | None = None) -> PlatformInterface:
     """The platform a config names, with its files; check its configured features."""
     settings = config.platform
-    cls = get_platform(settings.name)
+    where = str(config.path) if config.path else None
+    try:
+        cls = get_platform(settings.name)
+    except ConfigError as err:
+        raise ConfigError(err.reason, path=where, key="platform.name") from err
     extra: dict[str, object] = {}
     if settings.wheelbase_m is not None or settings.steering_ratio is not None:
         # Only then: a third-party platform's create() need not know the keyword otherwise.
         extra["geometry"] = Geometry(
             wheelbase_m=settings.wheelbase_m, steering_ratio=settings.steering_ratio
         )
-    platform = cls.create(
-        send,
-        control_kind=config.node.control_command,
-        mapping=settings.mapping,
-        dbc=Path(dbc) if dbc is not None else settings.dbc,
-        **extra,
-    )
+    try:
+        platform = cls.create(
+            send,
+            control_kind=config.node.control_command,
+            mapping=settings.mapping,
+            dbc=Path(dbc) if dbc is not None else settings.dbc,
+            **extra,
+        )
+    except ConfigError as err:
+        # The DBC named by --dbc or by the config: the error is theirs, not the mapping's.
+        if err.key != "platform.dbc" or isinstance(err.__cause__, ConfigError):
+            raise
+        if dbc is not None:
+            raise ConfigError(str(err.__cause__), key="--dbc") from err
+        if settings.dbc is not None:
+            raise ConfigError(str(err.__cause__), path=where, key="platform.dbc") from err
+        raise
     unsupported = sorted(config.features - platform.features())
     if unsupported:
-        where = str(config.path) if config.path else None
         msg = f"the {settings.name} platform does not support {', '.join(unsupported)}"
         raise ConfigError(msg, path=where, key="node.features")
     return platform
