@@ -5,11 +5,17 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import uuid
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
+from vigateway.bus import BusSettings, open_bus
 from vigateway.cli import build_parser, main
+from vigateway.cli.options import bus_settings
+from vigateway.config import load_config
+from vigateway.node.system import config_bus
 
 
 def test_demo_shows_every_behaviour(capsys: pytest.CaptureFixture[str]) -> None:
@@ -76,3 +82,52 @@ def test_every_config_option_says_what_it_is() -> None:
     ]
     assert len(configs) >= 7  # run, sim, check, demo, explain, replay vi, replay gateway
     assert [prog for prog, action in configs if not action.help] == []
+
+
+def _options(parser: argparse.ArgumentParser) -> set[str]:
+    return {option for action in parser._actions for option in action.option_strings}
+
+
+def test_bus_options_are_python_cans() -> None:
+    import can.cli  # noqa: PLC0415
+
+    reference = argparse.ArgumentParser()
+    can.cli.add_bus_arguments(reference)
+    theirs = _options(reference) - {"-h", "--help"}
+    assert {"-i", "-c", "-b", "--fd", "--data-bitrate", "--bus-kwargs"} <= theirs
+    subcommands = {p.prog.removeprefix("vigateway "): p for p in _parsers(build_parser())}
+    for name in ("run", "sim", "replay play"):
+        assert theirs <= _options(subcommands[name]), name
+
+
+def test_bus_options_override_the_config(tmp_path: Path) -> None:
+    config_file = tmp_path / "car.toml"
+    config_file.write_text(
+        '[bus]\ninterface = "socketcan"\nchannel = "can0"\nbitrate = 500000\n'
+        "[bus.kwargs]\nreceive_own_messages = false\n"
+    )
+    base = config_bus(load_config(config_file))
+    assert base == BusSettings(
+        "socketcan", "can0", 500000, kwargs=(("receive_own_messages", False),)
+    )
+    channel = f"cli-{uuid.uuid4().hex}"
+    argv = ["run", "--config", str(config_file), "-i", "virtual", "-c", channel, "-b", "250000"]
+    argv += ["--fd", "--data-bitrate", "2000000", "--bus-kwargs", "receive_own_messages=True"]
+    settings = bus_settings(build_parser().parse_args(argv), base)
+    assert settings == BusSettings(
+        "virtual",
+        channel,
+        250000,
+        fd=True,
+        data_bitrate=2000000,
+        kwargs=(("receive_own_messages", True),),
+    )
+    bus = open_bus(settings)  # the keywords reach python-can's bus class
+    try:
+        assert bus.receive_own_messages is True  # type: ignore[attr-defined]
+    finally:
+        bus.shutdown()
+    # Nothing given: the config's bus as it is.
+    assert (
+        bus_settings(build_parser().parse_args(["run", "--config", str(config_file)]), base) == base
+    )

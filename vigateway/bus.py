@@ -45,16 +45,22 @@ class BusSettings:
     channel: str = "vigateway"
     bitrate: int | None = None
     fd: bool = False
+    data_bitrate: int | None = None
+    timing: can.BitTiming | can.BitTimingFd | None = None
+    kwargs: tuple[tuple[str, object], ...] = ()
+    """More keyword arguments for the interface's bus class (python-can's ``--bus-kwargs``)."""
 
 
 def open_bus(settings: BusSettings) -> can.BusABC:
     """Open the bus, or raise BusError saying which and why."""
-    kwargs: dict[str, int | bool] = {"fd": settings.fd}
-    if settings.bitrate is not None:
-        kwargs["bitrate"] = settings.bitrate
+    kwargs: dict[str, object] = {"fd": settings.fd, **dict(settings.kwargs)}
+    for name in ("bitrate", "data_bitrate", "timing"):
+        value = getattr(settings, name)
+        if value is not None:
+            kwargs[name] = value
     try:
         return can.Bus(settings.channel, settings.interface, **kwargs)  # type: ignore[arg-type]
-    except (can.CanError, OSError, ValueError, ImportError) as err:
+    except (can.CanError, OSError, ValueError, TypeError, ImportError) as err:
         msg = f"cannot open {settings.interface} bus {settings.channel!r}: {err}"
         raise BusError(msg) from err
 

@@ -87,6 +87,10 @@ class BusSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     channel: str = "vigateway"
     bitrate: Annotated[int, msgspec.Meta(gt=0)] | None = None
     fd: bool = False
+    data_bitrate: Annotated[int, msgspec.Meta(gt=0)] | None = None
+    """CAN FD's data-phase bitrate."""
+    kwargs: dict[str, str | int | float | bool] = msgspec.field(default_factory=dict)
+    """More keyword arguments for the interface's bus class (python-can's ``--bus-kwargs``)."""
     send_retries: Annotated[int, _range(0, 20)] = 3
     """A refused send (TX queue full, ENOBUFS) is retried this many times within the cycle ..."""
     send_retry_ms: Annotated[float, _range(0, 5)] = 0.25

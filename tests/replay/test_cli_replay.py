@@ -243,6 +243,27 @@ def test_play_schedule_is_absolute_not_a_sleep_per_frame() -> None:
     assert max(stats.lateness_s) == pytest.approx(0.004)
 
 
+def test_play_cuts_long_gaps_as_can_player_skip_does() -> None:
+    from vigateway.replay.player import play  # noqa: PLC0415
+
+    now = [0.0]
+    sent: list[float] = []
+    # 0.0, 0.1, then an hour of silence, then 3600.1, 3600.2 (log time)
+    times = [0.0, 0.1, 3600.1, 3600.2]
+    frames = [(t, can.Message(arbitration_id=k)) for k, t in enumerate(times)]
+    stats = play(
+        lambda: iter(frames),
+        lambda _m: sent.append(now[0]),
+        clock=lambda: now[0],
+        wait_until=lambda deadline: now.__setitem__(0, max(now[0], deadline)),
+        loops=2,
+        max_gap_s=0.5,
+    )
+    assert stats.sent == 8
+    once = [0.0, 0.1, 0.6, 0.7]
+    assert sent == pytest.approx(once + [0.7 + t for t in once])
+
+
 def test_gateway_against_the_vehicle_side_of_a_log(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

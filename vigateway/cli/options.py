@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
+
+import can.cli
+
+from vigateway.bus import BusSettings
 
 
 def port_number(text: str) -> int:
@@ -36,9 +41,34 @@ def add_log_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    """The config and python-can's bus options over it (``run`` and ``sim`` alike)."""
-    parser.add_argument("--config", required=True, metavar="FILE", help="the config file (TOML)")
-    parser.add_argument("-i", "--interface", help="python-can interface (default: the config's)")
-    parser.add_argument("-c", "--channel", help="bus channel, e.g. vcan0 (default: the config's)")
-    parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
+def add_bus_arguments(parser: argparse.ArgumentParser, *, config: bool = True) -> None:
+    """python-can's own bus options, from ``can.cli`` (as ``can.logger`` has them).
+
+    ``-i``, ``-c``, ``-b``, ``--fd``, ``--data-bitrate``, ``--timing``, ``--bus-kwargs``; over
+    the config's ``[bus]`` where there is one (``run`` and ``sim``, with ``--config`` and
+    ``--dbc``).
+    """
+    if config:
+        parser.add_argument(
+            "--config", required=True, metavar="FILE", help="the config file (TOML)"
+        )
+        parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
+    can.cli.add_bus_arguments(
+        parser,
+        group_title="bus (python-can's options" + (", over the config's [bus])" if config else ")"),
+    )
+
+
+def bus_settings(args: argparse.Namespace, base: BusSettings) -> BusSettings:
+    """``base`` (the config's bus) with the command line's bus options over it."""
+    given = {
+        name: getattr(args, name)
+        for name in ("interface", "channel", "bitrate", "data_bitrate", "timing")
+        if getattr(args, name, None) is not None
+    }
+    if getattr(args, "fd", False):
+        given["fd"] = True
+    extra = getattr(args, "bus_kwargs", None)
+    if extra:
+        given["kwargs"] = tuple({**dict(base.kwargs), **extra}.items())
+    return dataclasses.replace(base, **given)

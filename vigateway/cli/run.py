@@ -12,13 +12,13 @@ import msgspec
 
 from vigateway import log
 from vigateway.bus import BusSettings
-from vigateway.cli.options import add_bus_arguments, port_number
+from vigateway.cli.options import add_bus_arguments, bus_settings, port_number
 from vigateway.config import Config, load_config
 from vigateway.files import check_output_path
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
-from vigateway.node.system import open_system
+from vigateway.node.system import config_bus, open_system
 
 
 def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -30,16 +30,6 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
         "--port", type=port_number, help="UDP port of the command link (0: any free)"
     )
     parser.set_defaults(func=_run)
-
-
-def bus_settings(config: Config, args: argparse.Namespace) -> BusSettings:
-    """The config's bus with the command line's overrides."""
-    return BusSettings(
-        interface=args.interface or config.bus.interface,
-        channel=args.channel or config.bus.channel,
-        bitrate=config.bus.bitrate,
-        fd=config.bus.fd,
-    )
 
 
 async def run_gateway(
@@ -85,5 +75,9 @@ def _run(args: argparse.Namespace) -> int:
         link = msgspec.structs.replace(config.link, udp_port=args.port)
         config = dataclasses.replace(config, link=link)
     log.configure()
-    asyncio.run(run_gateway(config, bus_settings(config, args), dbc=args.dbc, record=args.record))
+    asyncio.run(
+        run_gateway(
+            config, bus_settings(args, config_bus(config)), dbc=args.dbc, record=args.record
+        )
+    )
     return 0

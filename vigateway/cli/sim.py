@@ -15,10 +15,11 @@ import sys
 
 import can
 
-from vigateway.bus import BusSettings, open_bus
-from vigateway.cli.options import add_bus_arguments
+from vigateway.bus import open_bus
+from vigateway.cli.options import add_bus_arguments, bus_settings
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
+from vigateway.node.system import config_bus
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.sim.ecu import Faults, SimEcu, serve
@@ -66,12 +67,7 @@ def _run(args: argparse.Namespace) -> int:
     ecu = SimEcu(platform.mapping, faults=faults)
     ecu.model.stuck_gear = args.stuck_gear
     ecu.model.driver_override = args.driver_override
-    settings = BusSettings(
-        interface=args.interface or config.bus.interface,
-        channel=args.channel or config.bus.channel,
-        bitrate=config.bus.bitrate,
-        fd=config.bus.fd,
-    )
+    settings = bus_settings(args, config_bus(config))
     bus = open_bus(settings)
     print(
         f"simulated {config.platform.name} vehicle on {settings.interface} {settings.channel}"

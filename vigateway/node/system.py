@@ -46,7 +46,14 @@ class System:
 def config_bus(config: Config) -> BusSettings:
     """The bus a config names."""
     b = config.bus
-    return BusSettings(interface=b.interface, channel=b.channel, bitrate=b.bitrate, fd=b.fd)
+    return BusSettings(
+        interface=b.interface,
+        channel=b.channel,
+        bitrate=b.bitrate,
+        fd=b.fd,
+        data_bitrate=b.data_bitrate,
+        kwargs=tuple(b.kwargs.items()),
+    )
 
 
 @contextlib.asynccontextmanager

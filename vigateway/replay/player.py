@@ -70,6 +70,7 @@ def play(  # noqa: PLR0913 (the playback's options, by keyword)
     speed: float = 1.0,
     loops: int = 1,
     skip_s: float = 0.0,
+    max_gap_s: float | None = None,
     start: float | None = None,
     stop: float | None = None,
     clock: Callable[[], float] = time.monotonic,
@@ -78,7 +79,9 @@ def play(  # noqa: PLR0913 (the playback's options, by keyword)
     """Send the frames at their recorded times (scaled by ``speed``), on absolute deadlines.
 
     Each frame's deadline is the playback's start plus its offset in the log, so a late frame
-    does not delay the next (no drift, unlike a sleep per frame).
+    does not delay the next (no drift, unlike a sleep per frame). ``skip_s``: from that long
+    after the log's first frame; ``max_gap_s``: a gap between two frames longer than this (in
+    the log's time) is cut to it, as ``can.player --skip`` does.
     """
     if not speed > 0:
         raise ConfigError(f"--speed must be > 0, got {speed}")
@@ -89,6 +92,8 @@ def play(  # noqa: PLR0913 (the playback's options, by keyword)
     while loops == 0 or loop < loops:
         first: float | None = None
         last = 0.0
+        previous: float | None = None
+        cut = 0.0  # log time taken out of gaps longer than max_gap_s
         for t, message in frames():
             if first is None:
                 first = t
@@ -99,14 +104,17 @@ def play(  # noqa: PLR0913 (the playback's options, by keyword)
             if message is None:
                 stats.skipped += 1
                 continue
+            if max_gap_s is not None and previous is not None and rel - previous > max_gap_s:
+                cut += rel - previous - max_gap_s
+            previous = rel
             if begin is None:
                 begin = clock()  # from the first frame in hand: reading it is not lateness
-            deadline = begin + offset + (rel - skip_s) / speed
+            deadline = begin + offset + (rel - skip_s - cut) / speed
             (wait_until or _sleep_until)(deadline)
             send(message)
             stats.sent += 1
             stats.lateness_s.append(clock() - deadline)
-            last = rel
+            last = rel - cut
         if first is None:
             break
         offset += (last - skip_s) / speed

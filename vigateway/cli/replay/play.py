@@ -9,7 +9,7 @@ from collections.abc import Iterator
 import can
 
 from vigateway.bus import BusSettings, open_bus
-from vigateway.cli.options import add_log_options
+from vigateway.cli.options import add_bus_arguments, add_log_options, bus_settings, positive_number
 from vigateway.errors import BusError
 from vigateway.replay.logs import Frames
 from vigateway.replay.player import frames_of, play
@@ -17,13 +17,26 @@ from vigateway.replay.player import frames_of, play
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``replay play``."""
-    play = sub.add_parser("play", help="play a log onto a bus at its recorded timing")
+    play = sub.add_parser(
+        "play",
+        help="play a log onto a bus at its recorded timing",
+        description="Like can.player: the frames of the logs onto a bus (default: socketcan "
+        "vcan0) at their recorded timing.",
+    )
     play.add_argument("logs", nargs="+", metavar="LOG")
-    play.add_argument("-i", "--interface", default="socketcan", help="python-can interface")
-    play.add_argument("-c", "--channel", default="vcan0", help="bus channel (default vcan0)")
+    add_bus_arguments(play, config=False)
     play.add_argument("--speed", type=float, default=1.0, help="faster (2) or slower (0.5)")
     play.add_argument("--loop", type=int, default=1, metavar="N", help="play N times (0: forever)")
-    play.add_argument("--skip", type=float, default=0.0, metavar="S", help="skip the first S s")
+    play.add_argument(
+        "-s",
+        "--skip",
+        type=positive_number,
+        metavar="S",
+        help="cut gaps longer than S seconds to S (as can.player's --skip)",
+    )
+    play.add_argument(
+        "--skip-first", type=float, default=0.0, metavar="S", help="start S seconds into the log"
+    )
     play.add_argument("--start", type=float, metavar="T", help="from log time T")
     play.add_argument("--stop", type=float, metavar="T", help="until log time T")
     add_log_options(play)
@@ -31,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 
 def _run(args: argparse.Namespace) -> int:
-    bus = open_bus(BusSettings(interface=args.interface, channel=args.channel))
+    bus = open_bus(bus_settings(args, BusSettings(interface="socketcan", channel="vcan0")))
     try:
 
         def send(message: can.Message) -> None:
@@ -48,7 +61,8 @@ def _run(args: argparse.Namespace) -> int:
             send,
             speed=args.speed,
             loops=args.loop,
-            skip_s=args.skip,
+            skip_s=args.skip_first,
+            max_gap_s=args.skip,
             start=args.start,
             stop=args.stop,
         )
