@@ -15,6 +15,7 @@ from vigateway.bus import BusSettings, open_bus
 from vigateway.cli import build_parser, main
 from vigateway.cli.options import bus_settings
 from vigateway.config import load_config
+from vigateway.errors import ConfigError
 from vigateway.node.system import config_bus
 
 
@@ -131,3 +132,41 @@ def test_bus_options_override_the_config(tmp_path: Path) -> None:
     assert (
         bus_settings(build_parser().parse_args(["run", "--config", str(config_file)]), base) == base
     )
+
+
+def _modules_after(argv: list[str]) -> set[str]:
+    """The heavy modules a command line imports (in a fresh interpreter)."""
+    code = (
+        "import sys\n"
+        "from vigateway.cli import main\n"
+        "try:\n"
+        f"    main({argv!r})\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "heavy = ('numpy', 'pyarrow', 'cantools', 'can', 'vigateway.replay', 'vigateway.node')\n"
+        "print('imported:', *(m for m in heavy if m in sys.modules))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    (line,) = [ln for ln in done.stdout.splitlines() if ln.startswith("imported:")]
+    return set(line.split()[1:])
+
+
+def test_only_the_subcommand_asked_for_is_imported() -> None:
+    assert _modules_after(["--version"]) == set()
+    assert _modules_after(["send", "--help"]) & {"numpy", "pyarrow", "vigateway.replay"} == set()
+    assert _modules_after(["run", "--help"]) & {"numpy", "pyarrow", "vigateway.replay"} == set()
+    assert {"numpy", "vigateway.replay"} <= _modules_after(["replay", "decode", "--help"])
+
+
+def test_debug_goes_before_or_after_the_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
+    for argv in (
+        ["--debug", "check", "--config", "/nonexistent"],
+        ["check", "--config", "/nonexistent", "--debug"],
+    ):
+        with pytest.raises(ConfigError):
+            main(argv)
+    assert main(["check", "--config", "/nonexistent"]) == 2
+    assert capsys.readouterr().err.startswith("error: /nonexistent: cannot read")
+    assert build_parser().parse_args(["replay", "decode", "x.log", "--dbc", "y", "--debug"]).debug

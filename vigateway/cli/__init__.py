@@ -1,24 +1,30 @@
 """The ``vigateway`` command line: one module per subcommand, each with ``add_subparser``.
 
-Errors are one line, ``error: ...``, and a non-zero exit; ``--debug`` shows the traceback.
+Only the subcommand asked for is imported (``vigateway send`` never loads the replay stack,
+``--version`` loads none). Errors are one line, ``error: ...``, and a non-zero exit;
+``--debug`` (before or after the subcommand) shows the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 from collections.abc import Sequence
 
 from vigateway import __version__
-from vigateway.cli import check, demo, explain, monitor, replay, run, send, sim
 from vigateway.errors import VigatewayError
 
-_SUBCOMMANDS = (run, demo, send, monitor, check, sim, explain, replay)
+SUBCOMMANDS = ("run", "demo", "send", "monitor", "check", "sim", "explain", "replay")
+"""In ``--help``'s order; each is the module ``vigateway.cli.<name>``."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser with every subcommand."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: with every subcommand, or only ``only`` whole ("": none).
+
+    The others are then names alone, so that their modules are not imported.
+    """
     parser = argparse.ArgumentParser(
         prog="vigateway",
         description="Safe vehicle interface between an autonomous-driving stack and a DBW car.",
@@ -26,9 +32,27 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"vigateway {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in _SUBCOMMANDS:
-        module.add_subparser(subparsers)
+    debug = argparse.ArgumentParser(add_help=False)
+    debug.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors"
+    )
+    for name in SUBCOMMANDS:
+        if only is None or name == only:
+            module = importlib.import_module(f"vigateway.cli.{name}")
+            module.add_subparser(subparsers, parents=[debug])
+        else:
+            subparsers.add_parser(name)
     return parser
+
+
+def _parser_for(argv: Sequence[str]) -> argparse.ArgumentParser:
+    """The parser that ``argv`` needs: its subcommand's alone, or none for ``--version``."""
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command in SUBCOMMANDS:
+        return build_parser(command)
+    if "--version" in argv and "-h" not in argv and "--help" not in argv:
+        return build_parser("")
+    return build_parser()
 
 
 def _leaves(group: BaseExceptionGroup[BaseException]) -> list[BaseException]:
@@ -40,8 +64,7 @@ def _leaves(group: BaseExceptionGroup[BaseException]) -> list[BaseException]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = _parser_for(sys.argv[1:] if argv is None else argv).parse_args(argv)
     try:
         status: int = args.func(args)
     except VigatewayError as err:

@@ -11,10 +11,15 @@ from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.platforms.mapping import MessageCodec
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``check``."""
     parser = subparsers.add_parser(
-        "check", help="validate a config, its platform mapping and DBC (no bus needed)"
+        "check",
+        help="validate a config, its platform mapping and DBC (no bus needed)",
+        parents=parents,
     )
     parser.add_argument("--config", required=True, metavar="FILE", help="the config to check")
     parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")

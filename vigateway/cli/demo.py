@@ -46,10 +46,15 @@ features = ["gear", "headlights", "wipers", "hazard_lights", "turn_indicators"]
 """
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``demo``."""
     parser = subparsers.add_parser(
-        "demo", help="the gateway, the simulated vehicle and a scripted stack, narrated"
+        "demo",
+        help="the gateway, the simulated vehicle and a scripted stack, narrated",
+        parents=parents,
     )
     parser.add_argument("--config", metavar="FILE", help="a reference-platform config to use")
     parser.add_argument("--record", metavar="PATH", help="write the bus as a candump -L log")

@@ -40,10 +40,15 @@ _MS = 1_000_000
 _T0 = 1_000 * _MS
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``explain``."""
     parser = subparsers.add_parser(
-        "explain", help="the safety core alone on a scripted drive, step by step (no bus)"
+        "explain",
+        help="the safety core alone on a scripted drive, step by step (no bus)",
+        parents=parents,
     )
     parser.add_argument(
         "--speed", type=_speed, default=15.0, help="cruise speed in m/s, 1-35 (default: 15)"

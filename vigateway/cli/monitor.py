@@ -45,13 +45,17 @@ _MAX_REPORT_KINDS = 8
 _BOLD_RED, _PLAIN = "\x1b[1;31m", "\x1b[0m"
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``monitor``."""
     parser = subparsers.add_parser(
         "monitor",
         help="watch a running gateway",
         description="A live view on a terminal; JSON lines otherwise. Exit 1 if no gateway "
         "answers within --timeout (not on a terminal: a terminal keeps waiting).",
+        parents=parents,
     )
     add_link_arguments(parser)
     parser.add_argument("--duration", type=positive_number, help="stop after S seconds")

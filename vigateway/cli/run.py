@@ -21,9 +21,12 @@ from vigateway.node.sdnotify import SdNotify
 from vigateway.node.system import config_bus, open_system
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``run``."""
-    parser = subparsers.add_parser("run", help="run the gateway")
+    parser = subparsers.add_parser("run", help="run the gateway", parents=parents)
     add_bus_arguments(parser)
     parser.add_argument("--record", metavar="PATH", help="write every frame as a candump -L log")
     parser.add_argument(

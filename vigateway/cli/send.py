@@ -50,7 +50,10 @@ KINDS = ("ackermann", "basic", "raw", "high_level")
 """``--kind``: the control command each kind of gateway (``node.control_command``) takes."""
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``send``."""
     parser = subparsers.add_parser(
         "send",
@@ -58,6 +61,7 @@ def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser
         description="A stand-in stack: a steady command (or a script) at a rate; replies as "
         "JSON lines on stdout, a summary on stderr. Exit 1 if no gateway answered or it "
         "accepted nothing.",
+        parents=parents,
     )
     add_link_arguments(parser)
     parser.add_argument(

@@ -32,9 +32,14 @@ _FAULTS = {
 }
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``sim``."""
-    parser = subparsers.add_parser("sim", help="run the simulated vehicle on a bus")
+    parser = subparsers.add_parser(
+        "sim", help="run the simulated vehicle on a bus", parents=parents
+    )
     add_bus_arguments(parser)
     parser.add_argument(
         "--duration", type=float, metavar="S", help="stop after S seconds (default: run until ^C)"

@@ -16,9 +16,14 @@ import argparse
 from vigateway.cli.replay import decode, gateway, play, vi
 
 
-def add_subparser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_subparser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``replay`` and its subcommands (one module each)."""
-    parser = subparsers.add_parser("replay", help="decode, play or test against CAN logs")
+    parser = subparsers.add_parser(
+        "replay", help="decode, play or test against CAN logs", parents=parents
+    )
     sub = parser.add_subparsers(dest="replay_command", required=True, metavar="SUBCOMMAND")
     for command in (decode, play, vi, gateway):
-        command.add_parser(sub)
+        command.add_parser(sub, parents)

@@ -17,9 +17,14 @@ if TYPE_CHECKING:
     from vigateway.replay.output import Format
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_parser(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``replay decode``."""
-    decode = sub.add_parser("decode", help="decode a log with a DBC (exactly as cantools)")
+    decode = sub.add_parser(
+        "decode", help="decode a log with a DBC (exactly as cantools)", parents=parents
+    )
     decode.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
     decode.add_argument("--dbc", required=True, metavar="DBC")
     decode.add_argument("--out", metavar="OUT", help="a file (jsonl) or a directory (csv, parquet)")

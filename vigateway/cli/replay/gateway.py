@@ -25,9 +25,14 @@ if TYPE_CHECKING:
     from vigateway.node.system import System
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_parser(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``replay gateway``."""
-    gw = sub.add_parser("gateway", help="the gateway against the vehicle side of a log")
+    gw = sub.add_parser(
+        "gateway", help="the gateway against the vehicle side of a log", parents=parents
+    )
     gw.add_argument("logs", nargs="+", metavar="LOG")
     gw.add_argument(
         "--config", required=True, metavar="FILE", help="the gateway's config (its platform)"

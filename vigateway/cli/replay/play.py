@@ -15,13 +15,17 @@ from vigateway.replay.logs import Frames
 from vigateway.replay.player import frames_of, play
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_parser(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``replay play``."""
     play = sub.add_parser(
         "play",
         help="play a log onto a bus at its recorded timing",
         description="Like can.player: the frames of the logs onto a bus (default: socketcan "
         "vcan0) at their recorded timing.",
+        parents=parents,
     )
     play.add_argument("logs", nargs="+", metavar="LOG")
     add_bus_arguments(play, config=False)

@@ -13,9 +13,14 @@ from vigateway.replay.logs import Frames, check_not_an_input
 from vigateway.replay.timeline import RecordSink, vi_records
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_parser(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+    parents: list[argparse.ArgumentParser],
+) -> None:
     """Register ``replay vi``."""
-    vi = sub.add_parser("vi", help="a log through a vehicle mapping: the vehicle-interface view")
+    vi = sub.add_parser(
+        "vi", help="a log through a vehicle mapping: the vehicle-interface view", parents=parents
+    )
     vi.add_argument("logs", nargs="+", metavar="LOG")
     vi.add_argument(
         "--config", required=True, metavar="FILE", help="the config whose mapping reads the log"
