@@ -85,6 +85,28 @@ def test_every_config_option_says_what_it_is() -> None:
     assert [prog for prog, action in configs if not action.help] == []
 
 
+def test_every_option_and_subcommand_has_a_help_text() -> None:
+    missing = []
+    for parser in _parsers(build_parser()):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                missing += [
+                    f"{parser.prog} {c.dest}" for c in action._choices_actions if not c.help
+                ]
+            elif not action.help:
+                missing.append(f"{parser.prog} {action.option_strings or action.dest}")
+    assert missing == []
+
+
+def test_names_lists_do_not_swallow_the_logs() -> None:
+    argv = ["replay", "decode", "--messages", "A,B", "--messages", "C", "x.log", "--dbc", "d"]
+    args = build_parser().parse_args(argv)
+    assert args.messages == ["A", "B", "C"]
+    assert args.logs == ["x.log"]
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["replay", "decode", "x.log", "--dbc", "d", "--signals", ","])
+
+
 def _options(parser: argparse.ArgumentParser) -> set[str]:
     return {option for action in parser._actions for option in action.option_strings}
 

@@ -35,6 +35,18 @@ def positive_number(text: str) -> float:
     return value
 
 
+def names(text: str) -> list[str]:
+    """A comma-separated list of names (argparse type; with ``action="extend"`` repeatable).
+
+    Not ``nargs="+"``: that would take the log files that follow as names too.
+    """
+    out = [name.strip() for name in text.split(",") if name.strip()]
+    if not out:
+        msg = f"no names in {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return out
+
+
 def add_log_options(parser: argparse.ArgumentParser) -> None:
     """The options of every ``replay`` subcommand that reads logs."""
     parser.add_argument("--strict", action="store_true", help="a malformed line is an error")

@@ -8,7 +8,7 @@ from collections import Counter
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
-from vigateway.cli.options import add_log_options
+from vigateway.cli.options import add_log_options, names
 from vigateway.files import load_dbc
 from vigateway.replay.decode import check_names, decode_logs
 from vigateway.replay.logs import Frames, check_not_an_input
@@ -26,12 +26,24 @@ def add_parser(
         "decode", help="decode a log with a DBC (exactly as cantools)", parents=parents
     )
     decode.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
-    decode.add_argument("--dbc", required=True, metavar="DBC")
+    decode.add_argument("--dbc", required=True, metavar="DBC", help="the DBC to decode with")
     decode.add_argument("--out", metavar="OUT", help="a file (jsonl) or a directory (csv, parquet)")
     decode.add_argument("--format", choices=("jsonl", "csv", "parquet"), default=None,
                         help="default: parquet if OUT is a directory, else jsonl")  # fmt: skip
-    decode.add_argument("--messages", nargs="+", metavar="NAME", help="only these messages")
-    decode.add_argument("--signals", nargs="+", metavar="NAME", help="only these signals")
+    decode.add_argument(
+        "--messages",
+        type=names,
+        action="extend",
+        metavar="NAME[,NAME...]",
+        help="only these messages (repeatable)",
+    )
+    decode.add_argument(
+        "--signals",
+        type=names,
+        action="extend",
+        metavar="NAME[,NAME...]",
+        help="only these signals (repeatable)",
+    )
     add_log_options(decode)
     decode.set_defaults(func=_run)
 

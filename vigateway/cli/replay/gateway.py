@@ -16,7 +16,7 @@ import can
 import msgspec
 
 from vigateway.bus import BusSettings
-from vigateway.cli.options import add_log_options
+from vigateway.cli.options import add_log_options, positive_number
 from vigateway.config import Config, load_config
 from vigateway.replay.logs import Frames, check_not_an_input
 from vigateway.replay.player import PlayStats, frames_of, play
@@ -33,12 +33,17 @@ def add_parser(
     gw = sub.add_parser(
         "gateway", help="the gateway against the vehicle side of a log", parents=parents
     )
-    gw.add_argument("logs", nargs="+", metavar="LOG")
+    gw.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
     gw.add_argument(
         "--config", required=True, metavar="FILE", help="the gateway's config (its platform)"
     )
     gw.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
-    gw.add_argument("--speed", type=float, default=1.0)
+    gw.add_argument(
+        "--speed",
+        type=positive_number,
+        default=1.0,
+        help="faster (2) or slower (0.5) than recorded",
+    )
     gw.add_argument("--out", metavar="JSONL", help="what the gateway reported (default: stdout)")
     add_log_options(gw)
     gw.set_defaults(func=_run)

@@ -27,7 +27,7 @@ def add_parser(
         "vcan0) at their recorded timing.",
         parents=parents,
     )
-    play.add_argument("logs", nargs="+", metavar="LOG")
+    play.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
     add_bus_arguments(play, config=False)
     play.add_argument("--speed", type=float, default=1.0, help="faster (2) or slower (0.5)")
     play.add_argument("--loop", type=int, default=1, metavar="N", help="play N times (0: forever)")

@@ -21,13 +21,18 @@ def add_parser(
     vi = sub.add_parser(
         "vi", help="a log through a vehicle mapping: the vehicle-interface view", parents=parents
     )
-    vi.add_argument("logs", nargs="+", metavar="LOG")
+    vi.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
     vi.add_argument(
         "--config", required=True, metavar="FILE", help="the config whose mapping reads the log"
     )
     vi.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
     vi.add_argument("--out", metavar="OUT", help="JSONL file, or a directory for Parquet")
-    vi.add_argument("--format", choices=("jsonl", "parquet"), default=None)
+    vi.add_argument(
+        "--format",
+        choices=("jsonl", "parquet"),
+        default=None,
+        help="default: parquet if OUT has no suffix, else jsonl",
+    )
     add_log_options(vi)
     vi.set_defaults(func=_run)
 
