@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import io
+import math
 import subprocess
 import sys
 import uuid
@@ -192,3 +194,32 @@ def test_debug_goes_before_or_after_the_subcommand(capsys: pytest.CaptureFixture
     assert main(["check", "--config", "/nonexistent"]) == 2
     assert capsys.readouterr().err.startswith("error: /nonexistent: cannot read")
     assert build_parser().parse_args(["replay", "decode", "x.log", "--dbc", "y", "--debug"]).debug
+
+
+def test_the_demo_plot_shows_the_phases_and_the_stop() -> None:
+    pytest.importorskip("matplotlib")
+    from vigateway.cli.demo import _Run, _Sample, figure  # noqa: PLC0415
+
+    run = _Run(system=None, out=io.StringIO())  # type: ignore[arg-type] (only the samples)
+    phases = ["waiting"] + ["active"] * 10 + ["stopping"] * 10 + ["holding"] * 5
+    for k, phase in enumerate(phases):
+        requested = (5.0, 1.0, 0.0) if k <= 12 else (math.nan,) * 3
+        run.samples.append(_Sample(k * 0.1, requested, (5.0, 1.0, 0.0), (4.0, 1.0, 0.0), phase))
+    run.last_command_t, run.stop_t = 1.2, 1.4
+    run.events.append((0.3, "clamp_past_threshold (acceleration)"))
+    fig = figure(run)
+    speed = fig.axes[0]
+    spans = {p.get_label(): p for p in speed.patches}
+    assert set(spans) == {"phase: active", "phase: stopping", "phase: holding"}
+    lines = {line.get_label(): line for line in speed.get_lines()}
+    assert lines["the stack's last command"].get_xdata()[0] == 1.2
+    assert lines["watchdog stop: first stop frame"].get_xdata()[0] == 1.4
+    requested = lines["requested by the stack"].get_ydata()
+    assert not any(math.isnan(v) for v in requested[:13])
+    assert all(math.isnan(v) for v in requested[13:])  # not drawn after the stack fell silent
+    assert fig.texts[0].get_text().startswith("vigateway demo: ")  # the title
+    assert [ax.get_ylabel() for ax in fig.axes] == [
+        "speed [m/s]",
+        "acceleration [m/s²]",
+        "tire angle [rad]",
+    ]

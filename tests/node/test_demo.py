@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import re
 from pathlib import Path
 
 import can
@@ -25,7 +26,9 @@ def test_demo_tells_the_whole_story(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "tire angle 0.331 rad" in out
     assert "removed, the gear stays DRIVE" in out
     assert "headlights ON with them" in out
-    assert "watchdog: no command for" in out
+    assert re.search(r"watchdog: \d+ ms after the last command -> smooth stop, hazards on", out)
+    assert re.search(r"\d+ clamp reports in this stage:\n.*one per command", out)
+    assert re.search(r"high_frequency_steer_command for \d+ commands", out)
     assert "blinker HAZARD, brake held (holding)" in out
     assert "remove_gear_command: 1" in out
     assert "wipers_on_headlights_on: 1" in out

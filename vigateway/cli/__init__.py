@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from vigateway import __version__
+from vigateway.cli.ending import interrupted
 from vigateway.errors import VigatewayError
 
 SUBCOMMANDS = ("run", "demo", "send", "monitor", "check", "sim", "explain", "replay")
@@ -82,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"error: {leaf}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return 130
+        return interrupted(getattr(args, "on_interrupt", "stopped"))
     except BrokenPipeError:
         # The reader went away (``vigateway demo | head``): stop quietly.
         devnull = os.open(os.devnull, os.O_WRONLY)

@@ -23,7 +23,7 @@ def add_subparser(
     )
     parser.add_argument("--config", required=True, metavar="FILE", help="the config to check")
     parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
-    parser.set_defaults(func=_run)
+    parser.set_defaults(func=_run, on_interrupt="nothing checked")
 
 
 def _describe(codec: MessageCodec) -> str:

@@ -58,7 +58,7 @@ def add_subparser(
         metavar="FILE",
         help="take the [safety] section from FILE (default: built-in defaults)",
     )
-    parser.set_defaults(func=_run)
+    parser.set_defaults(func=_run, on_interrupt="stopped")
 
 
 def _speed(text: str) -> float:

@@ -65,7 +65,7 @@ def add_subparser(
         default=3.0,
         help="not on a terminal: give up if no gateway answered within S seconds (3)",
     )
-    parser.set_defaults(func=_run)
+    parser.set_defaults(func=_run, on_interrupt="stopped watching")
 
 
 def name(field: str, value: object) -> str:

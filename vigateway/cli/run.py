@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import dataclasses
 import signal
 
@@ -12,6 +11,7 @@ import msgspec
 
 from vigateway import log
 from vigateway.bus import BusSettings
+from vigateway.cli.ending import after_stop, stop_on_signals
 from vigateway.cli.options import add_bus_arguments, bus_settings, port_number
 from vigateway.config import Config, load_config
 from vigateway.files import check_output_path
@@ -35,24 +35,23 @@ def add_subparser(
     parser.set_defaults(func=_run)
 
 
-async def run_gateway(
+async def run_gateway(  # noqa: PLR0913 (what to run, and what the caller wants to learn)
     config: Config,
     settings: BusSettings,
     *,
     dbc: str | None = None,
     record: str | None = None,
     shutdown: asyncio.Event | None = None,
+    signals: list[signal.Signals] | None = None,
 ) -> Gateway:
     """Run the gateway until ``shutdown`` (or SIGINT/SIGTERM); raise its error if it failed.
 
-    With the simulated vehicle when the config asks for it.
+    With the simulated vehicle when the config asks for it. The signals that asked for the
+    orderly stop are appended to ``signals``.
     """
     recorder = Recorder(record, settings.channel) if record else None
     stop = shutdown or asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(sig, stop.set)
+    stop_on_signals(stop, signals if signals is not None else [])
     try:
         async with open_system(
             config,
@@ -78,9 +77,9 @@ def _run(args: argparse.Namespace) -> int:
         link = msgspec.structs.replace(config.link, udp_port=args.port)
         config = dataclasses.replace(config, link=link)
     log.configure()
-    asyncio.run(
-        run_gateway(
-            config, bus_settings(args, config_bus(config)), dbc=args.dbc, record=args.record
-        )
+    signals: list[signal.Signals] = []
+    settings = bus_settings(args, config_bus(config))
+    gateway = asyncio.run(
+        run_gateway(config, settings, dbc=args.dbc, record=args.record, signals=signals)
     )
-    return 0
+    return after_stop(signals, gateway.handed_back)

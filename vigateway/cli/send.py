@@ -100,7 +100,10 @@ def add_subparser(
     state.add_argument("--headlight", choices=list(_HEADLIGHTS), help="headlights")
     state.add_argument("--wiper", choices=list(_WIPERS), help="wipers")
     parser.add_argument("--subscribe", action="store_true", help="print every report too")
-    parser.set_defaults(func=_run)
+    parser.set_defaults(
+        func=_run,
+        on_interrupt="stopped sending (a gateway that was driving stops the car: its watchdog)",
+    )
 
 
 def load_script(path: str) -> list[dict[str, object]]:

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import signal
 import sys
 
 import can
 
 from vigateway.bus import open_bus
+from vigateway.cli.ending import after_stop, stop_on_signals
 from vigateway.cli.options import add_bus_arguments, bus_settings
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
@@ -74,24 +74,29 @@ def _run(args: argparse.Namespace) -> int:
     ecu.model.driver_override = args.driver_override
     settings = bus_settings(args, config_bus(config))
     bus = open_bus(settings)
-    print(
+    banner = (
         f"simulated {config.platform.name} vehicle on {settings.interface} {settings.channel}"
-        + ("" if args.duration else " (Ctrl-C to stop)"),
-        file=sys.stderr,
+        + ("" if args.duration else " (Ctrl-C to stop)")
     )
+    signals: list[signal.Signals] = []
     try:
-        asyncio.run(_serve(bus, ecu, args.duration))
+        asyncio.run(_serve(bus, ecu, args.duration, signals, banner))
     finally:
         bus.shutdown()
-    return 0
+    return after_stop(signals, "the simulated vehicle left the bus")
 
 
-async def _serve(bus: can.BusABC, ecu: SimEcu, duration: float | None) -> None:
+async def _serve(
+    bus: can.BusABC,
+    ecu: SimEcu,
+    duration: float | None,
+    signals: list[signal.Signals],
+    banner: str,
+) -> None:
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(sig, stop.set)
+    stop_on_signals(stop, signals)
+    print(banner, file=sys.stderr, flush=True)  # once Ctrl-C is the orderly stop
     if duration is not None:
         loop.call_later(duration, stop.set)
     await serve(bus, ecu, stop)

@@ -158,6 +158,8 @@ class Gateway:
         self._tx_started = False
         """Set when the first frame was sent: before it, a failure leaves the bus untouched."""
         self._done = asyncio.Event()
+        self.handed_back: str | None = None
+        """How the vehicle was handed back at the end (for the command line), once it was."""
         self._expiry: asyncio.TimerHandle | None = None
         self._pending_arrival_ns: int | None = None
 
@@ -287,6 +289,7 @@ class Gateway:
                 await asyncio.sleep(self.config.node.cycle_time_ms / 1000)
             except asyncio.CancelledError:
                 cancelled = True
+        self.handed_back = action
         with contextlib.suppress(Exception):
             self.log.error("gateway_failed", action=action, status=status, cancelled=cancelled)
 
@@ -492,17 +495,26 @@ class Gateway:
         self.intake.close()
         self.notify.stopping()
         s = self.supervisor
-        moving = not s.may_disengage(self.clock(), self.sm.odometry.velocity_mps)
+        speed = self.sm.odometry.velocity_mps
+        moving = not s.may_disengage(self.clock(), speed)
         self.log.info("stopping", moving=moving)
+        self.handed_back = "disengaged at standstill"
         if self.platform.engaged and moving:
             s.stop(StopReason.SHUTDOWN, self.clock(), self._sent_motion)
             while not s.may_disengage(self.clock(), self.sm.odometry.velocity_mps):
                 await asyncio.sleep(self.config.node.cycle_time_ms / 1000)
+            self.handed_back = (
+                f"stopped the car from {speed:.1f} m/s, then disengaged at standstill"
+            )
             if s.stop_overdue(self.clock()):
                 self.log.error(
                     "stop_bound_reached",
                     velocity_mps=self.sm.odometry.velocity_mps,
                     action="disengaged while moving",
+                )
+                self.handed_back = (
+                    f"stopped from {speed:.1f} m/s; disengaged still moving at "
+                    f"{self.sm.odometry.velocity_mps:.1f} m/s (the stop's bound)"
                 )
         self.platform.handle_mode_change_request(Mode.MANUAL)
         await asyncio.sleep(3 * self.config.node.cycle_time_ms / 1000)  # disengaged frames out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import time
 from collections import Counter
@@ -59,11 +60,13 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
     per_message: Counter[str] = Counter()
     started = time.perf_counter()
     try:
-        for batch in prefetch(frames):
-            decoded = decoder.decode(batch)
-            for d in decoded:
-                per_message[d.message] += len(d.rows)
-            sink.write(batch, decoded)
+        # Closed here, not when collected: an interrupt ends its reader thread in order.
+        with contextlib.closing(prefetch(frames)) as batches:
+            for batch in batches:
+                decoded = decoder.decode(batch)
+                for d in decoded:
+                    per_message[d.message] += len(d.rows)
+                sink.write(batch, decoded)
     except BaseException as err:
         if isinstance(err, LogError):
             sink.close()  # the frames before a damaged part of a log are kept

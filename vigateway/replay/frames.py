@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable
 from dataclasses import dataclass, field
 from queue import Empty, Queue
 from typing import Any
@@ -103,7 +103,7 @@ def batch_of(messages: Iterable[can.Message], first_line: int = 1) -> FrameBatch
     )
 
 
-def prefetch(batches: Iterable[FrameBatch], depth: int = 2) -> Iterator[FrameBatch]:
+def prefetch(batches: Iterable[FrameBatch], depth: int = 2) -> Generator[FrameBatch]:
     """The batches, read ahead in a thread (numpy lets go of the GIL while it parses).
 
     At most ``depth`` wait; an error of the reader is raised here, in its place.

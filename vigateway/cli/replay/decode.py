@@ -45,7 +45,11 @@ def add_parser(
         help="only these signals (repeatable)",
     )
     add_log_options(decode)
-    decode.set_defaults(func=_run)
+    decode.set_defaults(
+        func=_run,
+        on_interrupt="stopped decoding (unfinished Parquet or CSV tables are removed, "
+        "JSONL keeps the rows so far)",
+    )
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -44,7 +44,7 @@ def add_parser(
     play.add_argument("--start", type=float, metavar="T", help="from log time T")
     play.add_argument("--stop", type=float, metavar="T", help="until log time T")
     add_log_options(play)
-    play.set_defaults(func=_run)
+    play.set_defaults(func=_run, on_interrupt="stopped playing")
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -34,7 +34,7 @@ def add_parser(
         help="default: parquet if OUT has no suffix, else jsonl",
     )
     add_log_options(vi)
-    vi.set_defaults(func=_run)
+    vi.set_defaults(func=_run, on_interrupt="stopped; the output holds the log read so far")
 
 
 def _run(args: argparse.Namespace) -> int:
