@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-kernel bench mutation clean
+.PHONY: demo test test-slow test-kernel bench mutation man clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -m venv $(VENV) || { echo "error: '$(PYTHON) -m venv' failed; on Debian install python3-venv" >&2; exit 1; }
@@ -42,5 +42,13 @@ mutation: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[mutation]'
 	$(BIN)/python bench/mutation.py
 
+# The manual page, from the parser (argparse-manpage): man -l man/vigateway.1
+man: $(STAMP)
+	@mkdir -p man
+	$(BIN)/argparse-manpage --module vigateway.cli --function build_parser --prog vigateway \
+	    --project-name vigateway --version "$$($(BIN)/vigateway --version | cut -d' ' -f2)" \
+	    --description "safe vehicle interface between a driving stack and a drive-by-wire car" \
+	    --output man/vigateway.1
+
 clean:
-	rm -rf $(VENV) .coverage .pytest_cache .mypy_cache .ruff_cache .hypothesis mutants
+	rm -rf $(VENV) man .coverage .pytest_cache .mypy_cache .ruff_cache .hypothesis mutants

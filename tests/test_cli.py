@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import io
 import math
+import os
 import subprocess
 import sys
 import uuid
@@ -223,3 +224,33 @@ def test_the_demo_plot_shows_the_phases_and_the_stop() -> None:
         "acceleration [m/s²]",
         "tire angle [rad]",
     ]
+
+
+def test_shell_completion_completes_subcommands_and_their_options(tmp_path: Path) -> None:
+    pytest.importorskip("argcomplete")
+    out = tmp_path / "completions"
+
+    def complete(line: str) -> set[str]:
+        env = {
+            **os.environ,
+            "_ARGCOMPLETE": "1",
+            "COMP_LINE": line,
+            "COMP_POINT": str(len(line)),
+            "_ARGCOMPLETE_STDOUT_FILENAME": str(out),
+        }
+        subprocess.run([sys.executable, "-m", "vigateway"], env=env, check=True, timeout=120)
+        return set(out.read_text().replace("\v", " ").split())
+
+    assert complete("vigateway se") == {"send"}
+    assert complete("vigateway send --ha") == {"--hazards"}
+    assert complete("vigateway replay decode --me") == {"--messages"}
+    assert {"socketcan", "virtual"} <= complete("vigateway run -i ")
+
+
+def test_the_manual_page_has_every_subcommand_and_option(tmp_path: Path) -> None:
+    manpage = pytest.importorskip("argparse_manpage.manpage")
+    page = str(manpage.Manpage(build_parser()))
+    for name, parser in {p.prog: p for p in _parsers(build_parser())}.items():
+        assert name in page
+        for option in _options(parser) - {"-h", "--help"}:
+            assert option.replace("-", r"\-") in page or option in page, (name, option)

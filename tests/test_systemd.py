@@ -4,6 +4,7 @@ network files name their interfaces, and the unit's command line is one ``vigate
 from __future__ import annotations
 
 import configparser
+import re
 import shlex
 import shutil
 import subprocess
@@ -80,6 +81,16 @@ def test_exec_start_is_a_command_line_vigateway_takes() -> None:
     args = build_parser().parse_args(argv[1:])
     assert args.config == "/etc/vigateway/can0.toml"
     assert args.channel == "can0"
+
+
+def test_documentation_is_where_the_install_puts_the_readme() -> None:
+    readme = (SYSTEMD.parent / "README.md").read_text()
+    install = readme.split("## Install on a vehicle PC", 1)[1]
+    src = re.search(r"from a clone in\s+`([^`]+)`", install)
+    assert src is not None
+    assert f"pip install {src[1]}" in install
+    documentation = _unit()["Unit"]["Documentation"].split()
+    assert f"file://{src[1]}/README.md" in documentation
 
 
 def test_sysusers_creates_the_user(tmp_path: Path) -> None:

@@ -38,5 +38,7 @@ def test_demo_tells_the_whole_story(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert any(not f.is_rx for f in frames)
     assert any(f.is_rx for f in frames)
     assert {f.channel for f in frames} == {"vigateway"}  # the demo's bus, not a made-up vcan0
+    stamps = [f.timestamp for f in frames]
+    assert stamps == sorted(stamps)  # one clock for both directions: never backwards
     if has_matplotlib:
         assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import shlex
 import sys
 from collections.abc import Sequence
 
@@ -63,8 +64,21 @@ def _leaves(group: BaseExceptionGroup[BaseException]) -> list[BaseException]:
     return out
 
 
+def _complete() -> None:
+    """Shell completion (argcomplete: ``eval "$(register-python-argcomplete vigateway)"``).
+
+    Only when the shell asks (argcomplete's environment); it answers and exits.
+    """
+    import argcomplete  # noqa: PLC0415 (only when completing)
+
+    words = shlex.split(os.environ.get("COMP_LINE", ""))[1:]
+    argcomplete.autocomplete(_parser_for(words[:-1] if words else words))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
+    if "_ARGCOMPLETE" in os.environ:
+        _complete()
     args = _parser_for(sys.argv[1:] if argv is None else argv).parse_args(argv)
     try:
         status: int = args.func(args)
