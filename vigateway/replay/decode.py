@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import difflib
 import time
 from collections import Counter
@@ -52,7 +51,6 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
 ) -> DecodeResult:
     """Decode the frames and write them out (``replay decode`` without its command line)."""
     from vigateway.replay.decoder import Decoder  # noqa: PLC0415
-    from vigateway.replay.frames import prefetch  # noqa: PLC0415
     from vigateway.replay.output import writer  # noqa: PLC0415
 
     decoder = Decoder(db, messages=messages, signals=signals)
@@ -60,13 +58,13 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
     per_message: Counter[str] = Counter()
     started = time.perf_counter()
     try:
-        # Closed here, not when collected: an interrupt ends its reader thread in order.
-        with contextlib.closing(prefetch(frames)) as batches:
-            for batch in batches:
-                decoded = decoder.decode(batch)
-                for d in decoded:
-                    per_message[d.message] += len(d.rows)
-                sink.write(batch, decoded)
+        # Read, decode and write in one thread: a reader thread ahead gained nothing (the
+        # parse holds the GIL) and ran the progress bar ahead of the output.
+        for batch in frames:
+            decoded = decoder.decode(batch)
+            for d in decoded:
+                per_message[d.message] += len(d.rows)
+            sink.write(batch, decoded)
     except BaseException as err:
         if isinstance(err, LogError):
             sink.close()  # the frames before a damaged part of a log are kept

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
-import threading
-from collections.abc import Generator, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from queue import Empty, Queue
 from typing import Any
 
 import can
@@ -101,40 +98,3 @@ def batch_of(messages: Iterable[can.Message], first_line: int = 1) -> FrameBatch
             [0 if m.is_rx is None else (RX if m.is_rx else TX) for m in msgs], np.int8
         ),
     )
-
-
-def prefetch(batches: Iterable[FrameBatch], depth: int = 2) -> Generator[FrameBatch]:
-    """The batches, read ahead in a thread (numpy lets go of the GIL while it parses).
-
-    At most ``depth`` wait; an error of the reader is raised here, in its place.
-    """
-    queue: Queue[FrameBatch | BaseException | None] = Queue(depth)
-    stop = threading.Event()
-
-    def run() -> None:
-        try:
-            for batch in batches:
-                if stop.is_set():
-                    return
-                queue.put(batch)
-        except BaseException as err:  # handed to the consumer
-            queue.put(err)
-            return
-        queue.put(None)
-
-    thread = threading.Thread(target=run, name="replay-read", daemon=True)
-    thread.start()
-    try:
-        while True:
-            item = queue.get()
-            if item is None:
-                return
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()
-        while thread.is_alive():  # let a blocked put finish
-            with contextlib.suppress(Empty):
-                queue.get_nowait()
-            thread.join(0.01)
