@@ -108,3 +108,78 @@ def test_chunks_split_at_line_ends_and_number_lines_across_them(tmp_path: Path) 
     assert [x.line for x in bad] == [3001]
     data = [int(b.data[i, 0]) for b in batches for i in range(len(b))]
     assert data == [k % 256 for k in range(5000) if k != 3000]
+
+
+def _parse(*lines: str) -> tuple[list[tuple[int, bool, int, bytes, int]], list[BadLine]]:
+    bad: list[BadLine] = []
+    batch, _ = parse_chunk(("\n".join(lines) + "\n").encode(), 1, bad.append)
+    frames = [
+        (
+            int(batch.line[i]),
+            bool(batch.is_remote[i]),
+            int(batch.length[i]),
+            bytes(batch.data[i, : batch.length[i]]),
+            int(batch.direction[i]),
+        )
+        for i in range(len(batch))
+    ]
+    return frames, bad
+
+
+@pytest.mark.parametrize("first", ["(1.0) x 4C4# ", "(1.0) x 4C4#  ", "(1.0) x 4C4#00\t"])
+def test_a_first_line_with_trailing_blanks_is_no_shape_for_the_others(first: str) -> None:
+    # Every line of the same length as the first: each read as what it is, or refused.
+    width = len(first)
+    others = {
+        "4FE#R": (True, 0, b"", 0),  # a remote frame, not a 0-byte data frame
+        "4C4#00 T": (False, 1, b"\x00", TX),  # the direction flag kept
+        "4C4#0011": (False, 2, b"\x00\x11", 0),
+    }
+    lines = [first]
+    for body in others:
+        line = f"(0.0) x {body}"
+        lines.append(line + " " * (width - len(line)) if len(line) < width else line)
+    frames, bad = _parse(*lines)
+    assert bad == []
+    got = {lines[f[0] - 1].split()[2]: f[1:] for f in frames}
+    for body, want in others.items():
+        if len(f"(0.0) x {body}") <= width:
+            assert got[body.split()[0]] == want, body
+
+
+@pytest.mark.parametrize("body", ["4C4#001", "4C4#00Z", "4C4#00#"])
+def test_a_line_of_the_first_ones_length_is_checked_to_its_end(body: str) -> None:
+    frames, bad = _parse("(1.0) x 4C4#00 ", f"(1.0) x {body}")  # both 15 characters
+    assert [f[:4] for f in frames] == [(1, False, 1, b"\x00")]
+    assert [b.line for b in bad] == [2]
+
+
+def test_a_flag_after_a_first_line_with_two_trailing_blanks_is_kept() -> None:
+    frames, bad = _parse("(1.0) x 4C4#00  ", "(1.0) x 4C4#00 T")  # both 16 characters
+    assert bad == []
+    assert [f[4] for f in frames] == [0, TX]
+
+
+def test_a_remote_frame_with_a_raw_dlc() -> None:
+    frames, bad = _parse("(1.0) can0 123#R8_9", "(1.0) can0 123#R8_F", "(1.0) can0 123#R")
+    assert bad == []
+    assert [(f[1], f[2]) for f in frames] == [(True, 8), (True, 8), (True, 0)]
+    _, bad = _parse("(1.0) can0 123#R7_9", "(1.0) can0 123#R8_8", "(1.0) can0 123#R8_")
+    assert [b.line for b in bad] == [1, 2, 3]
+    assert all("raw DLC" in b.reason for b in bad)
+
+
+def test_a_log_of_remote_frames_with_raw_dlcs_is_a_log(tmp_path: Path) -> None:
+    log = tmp_path / "rtr.log"
+    log.write_text("(1.0) can0 123#R8_9\n(2.0) can0 124#R8_A\n")
+    (batch,) = read_candump(log)
+    assert batch.arbitration_id.tolist() == [0x123, 0x124]
+    assert batch.is_remote.all()
+
+
+@pytest.mark.parametrize("ident", ["40000123", "80000123", "C0000000", "FFFFFFFF", "60000001"])
+def test_an_id_over_29_bits_is_refused_with_its_line(ident: str) -> None:
+    frames, bad = _parse("(1.0) can0 12345678#00", f"(2.0) can0 {ident}#00", "(3.0) can0 1FFFFFFF#")
+    assert [f[0] for f in frames] == [1, 3]
+    assert [b.line for b in bad] == [2]
+    assert "bits above the 29 of an extended id" in bad[0].reason

@@ -30,6 +30,8 @@ from vigateway.replay.frames import RX, TX, BadLine, FrameBatch, empty_batch
 
 CAN_ERR_FLAG = 0x20000000
 CAN_EFF_MASK = 0x1FFFFFFF
+_OVER_29_BITS = 0xC0000000
+"""Bits 30 and 31 of an 8-digit id: no CAN id has them (can-utils reads bit 30 as RTR)."""
 FD_LENGTHS = frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64})
 CHUNK_BYTES = 1 << 23
 
@@ -152,6 +154,12 @@ class _Template:
         m = _LINE.fullmatch(line)
         if m is None or m.group(5) != b"#" or m.group(6)[:1] == b"R" or b"_" in m.group(6):
             raise ValueError
+        # Every character of the shape is checked: nothing after the data or the flag (trailing
+        # blanks are not a shape: they would leave what other lines hold there unread), and
+        # exactly one space before a flag.
+        end = m.end(7) if m.group(7) is not None else m.end(6)
+        if end != len(line) or (m.group(7) is not None and m.start(7) != m.end(6) + 1):
+            raise ValueError
         self.length = len(line)
         self.dot = m.end(1)
         self.rp = m.end(2)
@@ -228,6 +236,7 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
         parsed = _fill(m, v, r, template, t, ident, data, length, eight, direction, channel, names)
         valid[r[parsed]] = True
     valid &= ~(~eight & (ident > 0x7FF))  # a 3-digit id above 0x7FF is not a frame
+    valid &= (ident & _OVER_29_BITS) == 0  # nor one with bits above the error flag (slow path)
 
     is_error = valid & eight & ((ident & CAN_ERR_FLAG) != 0)
     index = np.flatnonzero(valid)
@@ -382,6 +391,8 @@ def _parse_line(  # noqa: PLR0911, PLR0912 (one return per reason a line is refu
             return "a 3-digit id above 0x7FF"
         extended = error = False
     elif len(ident_text) == 8:
+        if ident & _OVER_29_BITS:
+            return f"the id {ident_text.decode()} has bits above the 29 of an extended id"
         error = bool(ident & CAN_ERR_FLAG)
         extended = not error
         ident &= CAN_EFF_MASK
@@ -395,9 +406,14 @@ def _parse_line(  # noqa: PLR0911, PLR0912 (one return per reason a line is refu
         fd = True
     if not fd and body[:1] == b"R":
         remote = True
-        dlc = body[1:]
+        dlc, _, raw_dlc = body[1:].partition(b"_")
         if dlc and not (len(dlc) == 1 and dlc.isdigit() and int(dlc) <= 8):
             return "a remote frame's length must be one digit 0-8"
+        # can-utils' R8_<raw DLC 9-F>: a length of 8 with the raw DLC the controller sent.
+        if b"_" in body and (
+            dlc != b"8" or len(raw_dlc) != 1 or _HEX[raw_dlc[0]] not in range(9, 16)
+        ):
+            return "a remote frame's raw DLC follows a length of 8 and is one hex digit 9-F"
         data = bytes(int(dlc) if dlc else 0)
     else:
         if not fd and b"_" in body:  # len8_dlc: 8 bytes and the raw DLC after an underscore

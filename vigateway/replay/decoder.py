@@ -217,6 +217,8 @@ class Decoder:
                 # A value cantools has no branch for: cantools decides (almost always an error).
                 odd = self._one_by_one(m, batch, rows[~ok])
                 rows = rows[ok]
+                if not len(rows):
+                    return odd  # none left here: no table of no rows
                 raw = {k: v[ok] for k, v in raw.items()}
                 mux = raw[m.mux]
             for s in m.signals:
