@@ -6,6 +6,7 @@ import gzip
 import json
 import math
 import uuid
+from datetime import UTC, datetime
 from pathlib import Path
 
 import can
@@ -91,19 +92,24 @@ def test_tables_per_message_hold_what_jsonl_holds(
     )
     assert main(["replay", "decode", str(log), "--dbc", str(DBC)]) == 0
     records = _jsonl(capsys.readouterr().out)
-    files = sorted(p.name for p in out.iterdir())
-    assert files == [f"VEH_{n}.{kind}" for n in ("Dbw", "Odometry", "StateReport", "WheelSpeeds")]
+    files = sorted(str(p.relative_to(out)) for p in out.rglob(f"*.{kind}"))
+    messages = ("Dbw", "Odometry", "StateReport", "WheelSpeeds")
+    assert files == [f"message=VEH_{n}/part-0.{kind}" for n in messages]
     odometry = [r for r in records if r["message"] == "VEH_Odometry"]
+    path = out / "message=VEH_Odometry" / f"part-0.{kind}"
     if kind == "parquet":
-        table = pq.read_table(out / "VEH_Odometry.parquet").to_pylist()
+        table = pq.read_table(path).to_pylist()
     else:
         import pyarrow.csv as pacsv  # noqa: PLC0415
 
-        table = pacsv.read_csv(out / "VEH_Odometry.csv").to_pylist()
+        table = pacsv.read_csv(path).to_pylist()
     assert len(table) == len(odometry) == 51
     for row, record in zip(table, odometry, strict=True):
-        assert row["timestamp"] == record["t"]
+        assert row["t"] == record["t"]
+        assert row["timestamp"] == datetime.fromtimestamp(record["t"], UTC)  # µs: exact here
+        assert row["log"] == str(log)
         assert row["channel"] == "vcan0"
+        assert row["frame_id"] == record["id"]
         for name, value in record["signals"].items():  # type: ignore[union-attr]
             assert row[name] == value
 
@@ -312,3 +318,64 @@ def test_vi_and_gateway_on_a_real_log(tmp_path: Path, capsys: pytest.CaptureFixt
     reported = _jsonl(out)  # the logs went to stderr: stdout is the reports alone
     assert any(r["type"] == "vehicle_odometry" for r in reported)
     assert "gateway reported:" in err
+
+
+FLOATS_DBC = """VERSION ""
+BU_: X
+BO_ 256 F: 8 X
+ SG_ A : 0|32@1- (1,0) [0|0] "" X
+ SG_ B : 32|32@1- (1,0) [0|0] "" X
+SIG_VALTYPE_ 256 A : 1;
+SIG_VALTYPE_ 256 B : 1;
+"""
+
+
+def test_non_finite_floats_are_strings_in_jsonl_and_floats_in_parquet(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dbc = tmp_path / "floats.dbc"
+    dbc.write_text(FLOATS_DBC)
+    log = tmp_path / "floats.log"
+    log.write_text("(1.0) can0 100#0000807F0000C03F\n(2.0) can0 100#000080FF0000C07F\n")
+    assert main(["replay", "decode", str(log), "--dbc", str(dbc)]) == 0
+    records = _jsonl(capsys.readouterr().out)
+    assert [r["signals"] for r in records] == [{"A": "inf", "B": 1.5}, {"A": "-inf", "B": "nan"}]
+    # cantools says the same, as floats
+    db = cantools.database.load_file(str(dbc))
+    assert db.decode_message(0x100, bytes.fromhex("0000807F0000C03F")) == {"A": math.inf, "B": 1.5}
+    out = tmp_path / "out"
+    assert main(["replay", "decode", str(log), "--dbc", str(dbc), "--out", str(out)]) == 0
+    table = pq.read_table(out / "message=F" / "part-0.parquet")
+    a, b = table.column("A").to_pylist(), table.column("B").to_pylist()
+    assert a == [math.inf, -math.inf]
+    assert b[0] == 1.5
+    assert math.isnan(b[1])
+
+
+MUX_DBC = """VERSION ""
+BU_: X
+BO_ 256 Mux: 8 X
+ SG_ Sel M : 0|8@1+ (1,0) [0|255] "" X
+ SG_ A m1 : 8|8@1+ (1,0) [0|255] "" X
+ SG_ B m2 : 8|8@1+ (1,0) [0|255] "" X
+BO_ 257 Plain: 1 X
+ SG_ C : 0|8@1+ (1,0) [0|255] "" X
+"""
+
+
+def test_a_message_whose_every_frame_was_refused_has_no_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dbc = tmp_path / "mux.dbc"
+    dbc.write_text(MUX_DBC)
+    log = tmp_path / "mux.log"
+    log.write_text(
+        "(1.0) can0 100#0705000000000000\n(2.0) can0 100#0906000000000000\n(3.0) can0 101#2A\n"
+    )
+    out = tmp_path / "out"
+    assert main(["replay", "decode", str(log), "--dbc", str(dbc), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["_common_metadata", "message=Plain"]
+    assert "  Plain: 1" in err
+    assert "  Mux: " not in err
+    assert "  refused_Mux: 2" in err

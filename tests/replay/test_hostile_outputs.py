@@ -83,7 +83,7 @@ def test_parquet_that_cannot_be_finished_is_not_left_behind(tmp_path: Path) -> N
     assert proc.stderr.strip().splitlines()[-1].startswith("error: ")
     assert "cannot write" in proc.stderr
     assert "Traceback" not in proc.stderr
-    for table in out.glob("*.parquet"):  # whatever is left is a whole Parquet file
+    for table in out.rglob("*.parquet"):  # whatever is left is a whole Parquet file
         pq.read_table(table)
 
 

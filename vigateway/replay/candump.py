@@ -200,6 +200,7 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
     lengths = ends - starts
 
     t = np.zeros(n, np.float64)
+    t_ns = np.zeros(n, np.int64)
     ident = np.zeros(n, np.uint64)
     data = np.zeros((n, 8), np.uint8)
     length = np.zeros(n, np.int16)
@@ -233,7 +234,9 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
         r = rows[ok]
         if not ok.all():
             m, v = m[:, ok], v[:, ok]
-        parsed = _fill(m, v, r, template, t, ident, data, length, eight, direction, channel, names)
+        parsed = _fill(
+            m, v, r, template, (t, t_ns), ident, data, length, eight, direction, channel, names
+        )
         valid[r[parsed]] = True
     valid &= ~(~eight & (ident > 0x7FF))  # a 3-digit id above 0x7FF is not a frame
     valid &= (ident & _OVER_29_BITS) == 0  # nor one with bits above the error flag (slow path)
@@ -242,6 +245,7 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
     index = np.flatnonzero(valid)
     batch = FrameBatch(
         t=t[index],
+        t_ns=t_ns[index],
         channel=channel[index],
         channels=names,
         arbitration_id=np.where(is_error, ident & CAN_EFF_MASK, ident)[index].astype(np.uint32),
@@ -254,7 +258,7 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
         line=line_base + index.astype(np.int64),
         direction=direction[index],
     )
-    extra: list[tuple[int, float, str, int, bool, bool, bool, bool, bytes, int]] = []
+    extra: list[tuple[int, float, str, int, bool, bool, bool, bool, bytes, int, int]] = []
     for i in np.flatnonzero((lengths > 0) & ~valid).tolist():
         text = buf[starts[i] : ends[i]]
         frame = _parse_line(text)
@@ -328,7 +332,7 @@ def _fill(  # noqa: PLR0913, PLR0917 (the columns being filled)
     v: npt.NDArray[np.uint8],
     r: npt.NDArray[np.intp],
     tp: _Template,
-    t: npt.NDArray[np.float64],
+    times: tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]],
     ident: npt.NDArray[np.uint64],
     data: npt.NDArray[np.uint8],
     length: npt.NDArray[np.int16],
@@ -345,8 +349,14 @@ def _fill(  # noqa: PLR0913, PLR0917 (the columns being filled)
     # All the timestamp's digits as one integer, exact below 2**53 (the rest go to the slow
     # path, whose float() does it); one division by a power of ten then rounds correctly: the
     # double that float() of the text gives.
-    exact = _number(v[1 : tp.dot], 10) * scale + _number(v[tp.dot + 1 : tp.rp], 10)
+    whole, frac = _number(v[1 : tp.dot], 10), _number(v[tp.dot + 1 : tp.rp], 10)
+    exact = whole * scale + frac
+    t, t_ns = times
     t[r] = exact / scale
+    # Nanoseconds from the digits, as integers (a fraction past 9 digits is cut to ns).
+    to_ns = 10 ** (9 - fl) if fl <= 9 else 1
+    frac_ns = frac.astype(np.int64) * to_ns if fl <= 9 else frac.astype(np.int64) // 10 ** (fl - 9)
+    t_ns[r] = whole.astype(np.int64) * 1_000_000_000 + frac_ns
     width = tp.hsh - tp.sp2 - 1
     ident[r] = _number(v[tp.sp2 + 1 : tp.hsh], 16).astype(np.uint64)
     eight[r] = width == 8
@@ -378,7 +388,7 @@ def _fill(  # noqa: PLR0913, PLR0917 (the columns being filled)
 
 def _parse_line(  # noqa: PLR0911, PLR0912 (one return per reason a line is refused)
     text: bytes,
-) -> tuple[float, str, int, bool, bool, bool, bool, bytes, int] | str:
+) -> tuple[float, str, int, bool, bool, bool, bool, bytes, int, int] | str:
     """One line the fast path did not take: the frame, or why it is not one."""
     m = _LINE.fullmatch(text)
     if m is None:
@@ -428,7 +438,8 @@ def _parse_line(  # noqa: PLR0911, PLR0912 (one return per reason a line is refu
         if not fd and len(data) > 8:
             return "more than 8 data bytes in a classic frame"
     channel_name = channel.decode("ascii", "replace")
-    return (t, channel_name, ident, extended, remote, error, fd, data, _dir(flag))
+    ns = int(whole) * 1_000_000_000 + int((frac + b"000000000")[:9])
+    return (t, channel_name, ident, extended, remote, error, fd, data, _dir(flag), ns)
 
 
 def _dir(flag: bytes | None) -> int:
@@ -437,7 +448,7 @@ def _dir(flag: bytes | None) -> int:
 
 def _merge(
     batch: FrameBatch,
-    extra: list[tuple[int, float, str, int, bool, bool, bool, bool, bytes, int]],
+    extra: list[tuple[int, float, str, int, bool, bool, bool, bool, bytes, int, int]],
     line_base: int,
 ) -> FrameBatch:
     """The fast rows and the others, back in line order."""
@@ -466,6 +477,11 @@ def _merge(
 
     return FrameBatch(
         t=cat(batch.t, [e[1] for e in extra], np.float64),
+        t_ns=cat(
+            batch.t_ns if batch.t_ns is not None else np.zeros(0, np.int64),
+            [e[10] for e in extra],
+            np.int64,
+        ),
         channel=np.concatenate((batch.channel, channel))[order],
         channels=names,
         arbitration_id=cat(batch.arbitration_id, [e[3] for e in extra], np.uint32),

@@ -36,6 +36,11 @@ class FrameBatch:
     data: Array
     line: Array
     direction: Array = field(default_factory=lambda: np.zeros(0, np.int8))
+    log: str = ""
+    """The log the frames came from (as the user named it)."""
+    t_ns: Array | None = None
+    """The timestamps in integer nanoseconds, exactly as the log wrote them (candump logs);
+    None where the reader gives seconds only (python-can's formats)."""
 
     def __len__(self) -> int:
         return len(self.t)
@@ -56,6 +61,7 @@ def empty_batch() -> FrameBatch:
         data=np.zeros((0, 8), np.uint8),
         line=np.zeros(0, np.int64),
         direction=np.zeros(0, np.int8),
+        t_ns=np.zeros(0, np.int64),
     )
 
 

@@ -53,7 +53,9 @@ class Frames:
             self._current = path
             bar = _bar(path, self._progress)
             try:
-                yield from read_log(path, on_bad=self._on_bad, on_progress=bar.update)
+                for batch in read_log(path, on_bad=self._on_bad, on_progress=bar.update):
+                    batch.log = str(path)
+                    yield batch
             finally:
                 bar.close()
 

@@ -1,16 +1,23 @@
 """Decoded frames out: JSONL, CSV and Parquet.
 
-JSONL is one object per frame, in log order; CSV and Parquet are one table per message, under a
-directory (a dataset DuckDB, pandas or Spark read as it is).
+JSONL is one object per frame, in log order. CSV and Parquet are a dataset, one table per
+message partitioned the Hive way, ``OUT/message=<NAME>/<part>.parquet``, that DuckDB, Spark,
+pyarrow.dataset, pandas and Polars read as one table (the partition gives the ``message``
+column). Every table starts with ``log`` (the log file), ``channel``, ``frame_id``,
+``timestamp`` (TIMESTAMP, ns, UTC: a candump log's digits exactly, the nearest nanosecond of
+``t`` for python-can's formats) and ``t`` (the seconds as the double python-can gives), then
+the signals (one named like a leading column gets ``_signal`` after its name).
 
 Column types follow the values cantools gives: integers as int64 (uint64 for unsigned 64-bit
 raw values), scaled values as float64; a signal that multiplexing leaves out of a frame is null
-there (and absent from that frame's JSON object). NaN (a float signal's bits) is null in JSON.
+there (and absent from that frame's JSON object). JSON has no non-finite numbers: a float
+signal's inf, -inf or NaN is the string "inf", "-inf" or "nan" there (Parquet keeps the float).
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import re
 import sys
@@ -58,7 +65,7 @@ class JsonlWriter:
             ch = batch.channel[d.rows].tolist()
             fid = batch.arbitration_id[d.rows].tolist()
             names = list(d.columns)
-            values = [d.columns[n].tolist() for n in names]
+            values = [_json_values(d.columns[n]) for n in names]
             masks = [d.present[n].tolist() if n in d.present else None for n in names]
             plain = all(m is None for m in masks)
             for k, row in enumerate(d.rows.tolist()):
@@ -112,16 +119,70 @@ class JsonlWriter:
             os.close(devnull)
 
 
-class TableWriter:
-    """One table per message: ``OUT/<message>.parquet`` or ``OUT/<message>.csv``."""
+LEADING = ("log", "channel", "frame_id", "timestamp", "t")
+"""The columns before the signals, in every table (and ``message``, the partition)."""
+_RESERVED = {name.casefold() for name in (*LEADING, "message")}
 
-    def __init__(self, out: Path, kind: Literal["csv", "parquet"]) -> None:
+
+def column_name(signal: str) -> str:
+    """A signal's column: its name, unless an engine would take it for a leading column."""
+    return f"{signal}_signal" if signal.casefold() in _RESERVED else signal
+
+
+def timestamps(t: np.ndarray[Any, Any], t_ns: np.ndarray[Any, Any] | None) -> pa.Array:
+    """TIMESTAMP (ns, UTC), from the log's own digits where the reader kept them (candump).
+
+    Else the nearest nanosecond of each double (python-can's formats give seconds only).
+    """
+    if t_ns is None:
+        seconds = np.floor(t)
+        fraction = np.round((t - seconds) * 1e9).astype(np.int64)
+        t_ns = seconds.astype(np.int64) * 1_000_000_000 + fraction
+    return pa.array(t_ns, pa.timestamp("ns", tz="UTC"))
+
+
+def table_path(out: Path, message: str, part: str, kind: str) -> Path:
+    """Where a message's part of the dataset goes."""
+    return out / f"message={_safe(message)}" / f"{part}.{kind}"
+
+
+def _non_finite(value: float) -> str:
+    return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+
+
+def _json_values(column: np.ndarray[Any, Any]) -> list[Any]:
+    """A column's values for JSON: a non-finite float as "inf", "-inf" or "nan" (not null)."""
+    values: list[Any] = column.tolist()
+    if column.dtype.kind == "f":
+        if np.isfinite(column).all():
+            return values
+        return [v if math.isfinite(v) else _non_finite(v) for v in values]
+    if column.dtype == object:
+        return [
+            _non_finite(v) if isinstance(v, float) and not math.isfinite(v) else v for v in values
+        ]
+    return values
+
+
+class TableWriter:
+    """One table per message: ``OUT/message=<NAME>/<part>.parquet`` (or ``.csv``)."""
+
+    def __init__(
+        self,
+        out: Path,
+        kind: Literal["csv", "parquet"],
+        part: str = "part-0",
+        *,
+        common_metadata: bool = True,
+    ) -> None:
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             raise OutputError(f"{out}: cannot create: {err.strerror or err}") from err
         self._out = out
         self._kind = kind
+        self._part = part
+        self._common_metadata = common_metadata and kind == "parquet"
         self._writers: dict[str, Any] = {}
         self._schemas: dict[str, pa.Schema] = {}
         # Files are written in a thread (pyarrow lets go of the GIL) while the next chunk is
@@ -135,19 +196,8 @@ class TableWriter:
 
     def write(self, batch: FrameBatch, decoded: list[Decoded]) -> None:
         """The frames of one batch, appended to each message's table."""
-        names = pa.array(batch.channels, pa.string())
         for d in decoded:
-            codes = pa.array(batch.channel[d.rows], pa.int32())
-            channel = pa.DictionaryArray.from_arrays(codes, names)
-            arrays = [pa.array(batch.t[d.rows], pa.float64()), channel]
-            fields = [pa.field("timestamp", pa.float64()), pa.field("channel", channel.type)]
-            for name, column in d.columns.items():
-                mask = d.present.get(name)
-                array = _arrow(column, None if mask is None else ~mask)
-                arrays.append(array)
-                fields.append(pa.field(name, array.type))
-            table = pa.Table.from_arrays(arrays, schema=pa.schema(fields))
-            self._buffered.setdefault(d.message, []).append(table)
+            self._buffered.setdefault(d.message, []).append(arrow_table(batch, d))
             self._buffered_rows += len(d.rows)
         if self._buffered_rows >= _FLUSH_ROWS:
             self._flush()
@@ -168,12 +218,13 @@ class TableWriter:
         schema = self._schemas.get(message)
         if schema is None:
             schema = self._schemas[message] = table.schema
-            path = self._out / f"{_safe(message)}.{self._kind}"
+            path = table_path(self._out, message, self._part, self._kind)
             try:
+                path.parent.mkdir(exist_ok=True)
                 self._writers[message] = (
                     # Dictionary pages for the channel only: on signals they cost three times
                     # the writing time for little space (snappy takes the repetition).
-                    pq.ParquetWriter(path, schema, use_dictionary=["channel"])
+                    pq.ParquetWriter(path, schema, use_dictionary=["log", "channel"])
                     if self._kind == "parquet"
                     else pacsv.CSVWriter(path, schema)
                 )
@@ -184,7 +235,7 @@ class TableWriter:
         try:
             self._writers[message].write_table(table)
         except (OSError, pa.ArrowException) as err:
-            path = self._out / f"{_safe(message)}.{self._kind}"
+            path = table_path(self._out, message, self._part, self._kind)
             raise OutputError(f"{path}: cannot write: {err}") from err
 
     def close(self) -> None:
@@ -207,6 +258,8 @@ class TableWriter:
         if failed:
             msg = f"{self._out}: cannot write: {failed[0]} (unfinished tables removed)"
             raise OutputError(msg)
+        if self._common_metadata:
+            write_common_metadata(self._out)
 
     def abort(self) -> None:
         """Give up after an error: every table is unfinished, none is left behind."""
@@ -219,8 +272,35 @@ class TableWriter:
             self._remove(message)
 
     def _remove(self, message: str) -> None:
+        path = table_path(self._out, message, self._part, self._kind)
         with contextlib.suppress(OSError):
-            (self._out / f"{_safe(message)}.{self._kind}").unlink()
+            path.unlink()
+        with contextlib.suppress(OSError):
+            path.parent.rmdir()  # only if it is empty: another part may be there
+
+
+def arrow_table(batch: FrameBatch, d: Decoded) -> pa.Table:
+    """One message's decoded frames of a batch as a table: the leading columns, the signals."""
+    names = pa.array(batch.channels, pa.string())
+    codes = pa.array(batch.channel[d.rows], pa.int32())
+    logs = pa.DictionaryArray.from_arrays(
+        pa.array(np.zeros(len(d.rows), np.int32)), pa.array([batch.log], pa.string())
+    )
+    t = batch.t[d.rows]
+    arrays = [
+        logs,
+        pa.DictionaryArray.from_arrays(codes, names),
+        pa.array(batch.arbitration_id[d.rows], pa.uint32()),
+        timestamps(t, None if batch.t_ns is None else batch.t_ns[d.rows]),
+        pa.array(t, pa.float64()),
+    ]
+    fields = [pa.field(name, array.type) for name, array in zip(LEADING, arrays, strict=True)]
+    for name, column in d.columns.items():
+        mask = d.present.get(name)
+        array = _arrow(column, None if mask is None else ~mask)
+        arrays.append(array)
+        fields.append(pa.field(column_name(name), array.type))
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
 
 def _arrow(column: np.ndarray[Any, Any], nulls: np.ndarray[Any, Any] | None) -> pa.Array:
@@ -235,10 +315,32 @@ def _arrow(column: np.ndarray[Any, Any], nulls: np.ndarray[Any, Any] | None) -> 
     return pa.array(column, mask=nulls)
 
 
-def writer(kind: Format, out: Path | None) -> JsonlWriter | TableWriter:
+COMMON_METADATA = "_common_metadata"
+
+
+def write_common_metadata(out: Path) -> pa.Schema | None:
+    """The dataset's schema, every table's columns and ``message``, as ``OUT/_common_metadata``.
+
+    Engines that take a dataset's schema from its first file (pyarrow.dataset, pandas, Polars)
+    read every message's signals with it; types that differ between messages are promoted
+    (an integer signal and a float one of the same name: float). None when no table is there.
+    """
+    schemas = [pq.read_schema(path) for path in sorted(out.glob("message=*/*.parquet"))]
+    if not schemas:
+        return None
+    schema = pa.unify_schemas(schemas, promote_options="permissive")
+    schema = schema.append(pa.field("message", pa.string())).remove_metadata()
+    try:
+        pq.write_metadata(schema, out / COMMON_METADATA)
+    except OSError as err:
+        raise OutputError(f"{out / COMMON_METADATA}: cannot write: {err.strerror or err}") from err
+    return schema
+
+
+def writer(kind: Format, out: Path | None, part: str = "part-0") -> JsonlWriter | TableWriter:
     """The writer for a format (JSONL may go to stdout; tables need a directory)."""
     if kind == "jsonl":
         return JsonlWriter(out)
     if out is None:
         raise OutputError(f"--format {kind} writes a directory: give --out DIR")
-    return TableWriter(out, kind)
+    return TableWriter(out, kind, part)
