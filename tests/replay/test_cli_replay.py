@@ -379,3 +379,37 @@ def test_a_message_whose_every_frame_was_refused_has_no_table(
     assert "  Plain: 1" in err
     assert "  Mux: " not in err
     assert "  refused_Mux: 2" in err
+
+
+IDS_DBC = """VERSION ""
+BU_: X
+BO_ 291 Std: 1 X
+ SG_ S : 0|8@1+ (1,0) [0|255] "" X
+BO_ 2147483939 Ext: 1 X
+ SG_ E : 0|8@1+ (2,0) [0|510] "" X
+"""
+
+
+def test_the_extended_id_rule_and_strict_length(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dbc = tmp_path / "ids.dbc"
+    dbc.write_text(IDS_DBC)  # 0x123 standard and 0x123 extended (291 | 0x80000000)
+    log = tmp_path / "ids.log"
+    log.write_text("(1.0) can0 123#05\n(2.0) can0 00000123#05\n(3.0) can0 123#0506\n")
+    assert main(["replay", "decode", str(log), "--dbc", str(dbc)]) == 0
+    records = _jsonl(capsys.readouterr().out)
+    assert [(r["message"], r["signals"]) for r in records] == [
+        ("Std", {"S": 5}),
+        ("Ext", {"E": 10}),  # the extended frame: the extended message
+        ("Std", {"S": 5}),  # longer than its message: decoded, as decode_message does
+    ]
+    db = cantools.database.load_file(str(dbc))
+    for frame in can.LogReader(str(log)):
+        message = db.get_message_by_frame_id(frame.arbitration_id, frame.is_extended_id)
+        name = [r["message"] for r in records if r["t"] == frame.timestamp]
+        assert name == [message.name]
+    assert main(["replay", "decode", str(log), "--dbc", str(dbc), "--strict-length"]) == 0
+    out, err = capsys.readouterr()
+    assert len(_jsonl(out)) == 2
+    assert "  long_Std: 1" in err

@@ -35,6 +35,18 @@ def positive_number(text: str) -> float:
     return value
 
 
+def jobs_number(text: str) -> int:
+    """A number of processes, 1-256 (argparse type)."""
+    try:
+        jobs = int(text)
+    except ValueError:
+        jobs = 0
+    if not 1 <= jobs <= 256:
+        msg = f"not a number of processes (1-256): {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return jobs
+
+
 def names(text: str) -> list[str]:
     """A comma-separated list of names (argparse type; with ``action="extend"`` repeatable).
 

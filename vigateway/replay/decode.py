@@ -48,13 +48,20 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
     *,
     messages: set[str] | None = None,
     signals: set[str] | None = None,
+    part: str = "part-0",
+    common_metadata: bool = True,
+    strict_length: bool = False,
 ) -> DecodeResult:
-    """Decode the frames and write them out (``replay decode`` without its command line)."""
+    """Decode the frames and write them out (``replay decode`` without its command line).
+
+    Tables go to ``part`` of each message's folder; ``common_metadata``: write the dataset's
+    schema at the end (not from a worker: the run writes it once all parts are there).
+    """
     from vigateway.replay.decoder import Decoder  # noqa: PLC0415
     from vigateway.replay.output import writer  # noqa: PLC0415
 
-    decoder = Decoder(db, messages=messages, signals=signals)
-    sink = writer(kind, out)
+    decoder = Decoder(db, messages=messages, signals=signals, strict_length=strict_length)
+    sink = writer(kind, out, part, common_metadata=common_metadata)
     per_message: Counter[str] = Counter()
     started = time.perf_counter()
     try:

@@ -11,7 +11,8 @@ a frame whose value is none of them is an error, as cantools says. Messages long
 nested multiplexers and containers are decoded frame by frame with cantools itself.
 
 Frames shorter than their message are errors (cantools' "Wrong data size"); longer ones are cut
-to the message's length, as cantools does.
+to the message's length, as cantools' ``decode_message`` does (``strict_length``: refused, as
+the ``cantools decode`` command line does).
 """
 
 from __future__ import annotations
@@ -157,8 +158,11 @@ class Decoder:
         *,
         messages: set[str] | None = None,
         signals: set[str] | None = None,
+        strict_length: bool = False,
     ) -> None:
         chosen = [m for m in db.messages if messages is None or m.name in messages]
+        self.strict_length = strict_length
+        """Refuse frames longer than their message too (as the ``cantools decode`` CLI does)."""
         self.messages = {_key(m.frame_id, m.is_extended_frame): _Message(m) for m in chosen}
         self.signals = signals
         self.counts: Counter[str] = Counter()
@@ -200,6 +204,11 @@ class Decoder:
         if short.any():
             self.counts[f"short_{m.name}"] += int(short.sum())
             rows = rows[~short]
+        if self.strict_length:
+            long = batch.length[rows] > m.length
+            if long.any():
+                self.counts[f"long_{m.name}"] += int(long.sum())
+                rows = rows[~long]
         if not len(rows):
             return None
         if not m.vectorized:

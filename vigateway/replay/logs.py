@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,11 +31,20 @@ def check_not_an_input(out: Path | None, logs: list[str]) -> None:
 class Frames:
     """The frames of several logs in turn, with bad lines reported and counted, and progress."""
 
-    def __init__(self, logs: list[str], *, strict: bool, progress: bool) -> None:
+    def __init__(
+        self,
+        logs: list[str],
+        *,
+        strict: bool,
+        progress: bool,
+        on_progress: Callable[[int], None] | None = None,
+    ) -> None:
         self.logs = [Path(p) for p in logs]
         self.strict = strict
         self.bad = 0
-        self._progress = progress and sys.stderr.isatty()
+        self._progress = progress and sys.stderr.isatty() and on_progress is None
+        self._on_progress = on_progress
+        """Hears the bytes read, instead of a bar per log (one bar over many processes)."""
         self._current = Path()
 
     def _on_bad(self, bad: BadLine) -> None:
@@ -52,8 +61,9 @@ class Frames:
         for path in self.logs:
             self._current = path
             bar = _bar(path, self._progress)
+            progress = self._on_progress or bar.update
             try:
-                for batch in read_log(path, on_bad=self._on_bad, on_progress=bar.update):
+                for batch in read_log(path, on_bad=self._on_bad, on_progress=progress):
                     batch.log = str(path)
                     yield batch
             finally:

@@ -337,10 +337,12 @@ def write_common_metadata(out: Path) -> pa.Schema | None:
     return schema
 
 
-def writer(kind: Format, out: Path | None, part: str = "part-0") -> JsonlWriter | TableWriter:
+def writer(
+    kind: Format, out: Path | None, part: str = "part-0", *, common_metadata: bool = True
+) -> JsonlWriter | TableWriter:
     """The writer for a format (JSONL may go to stdout; tables need a directory)."""
     if kind == "jsonl":
         return JsonlWriter(out)
     if out is None:
         raise OutputError(f"--format {kind} writes a directory: give --out DIR")
-    return TableWriter(out, kind, part)
+    return TableWriter(out, kind, part, common_metadata=common_metadata)

@@ -4,16 +4,19 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections import Counter
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
-from vigateway.cli.options import add_log_options, names
+from vigateway.cli.options import add_log_options, jobs_number, names
+from vigateway.errors import ConfigError
 from vigateway.files import load_dbc
 from vigateway.replay.decode import check_names, decode_logs
 from vigateway.replay.logs import Frames, check_not_an_input
 
 if TYPE_CHECKING:
+    from vigateway.replay.fleet import LogResult
     from vigateway.replay.output import Format
 
 
@@ -25,7 +28,12 @@ def add_parser(
     decode = sub.add_parser(
         "decode", help="decode a log with a DBC (exactly as cantools)", parents=parents
     )
-    decode.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
+    decode.add_argument(
+        "logs",
+        nargs="+",
+        metavar="LOG",
+        help="candump -l/-L (.gz), ASC, BLF, TRC; a folder (its logs) or a glob pattern",
+    )
     decode.add_argument("--dbc", required=True, metavar="DBC", help="the DBC to decode with")
     decode.add_argument("--out", metavar="OUT", help="a file (jsonl) or a directory (csv, parquet)")
     decode.add_argument("--format", choices=("jsonl", "csv", "parquet"), default=None,
@@ -44,6 +52,17 @@ def add_parser(
         metavar="NAME[,NAME...]",
         help="only these signals (repeatable)",
     )
+    decode.add_argument(
+        "--jobs",
+        type=jobs_number,
+        metavar="N",
+        help="decode the logs in N processes (Parquet, CSV; default: the cores)",
+    )
+    decode.add_argument(
+        "--strict-length",
+        action="store_true",
+        help="refuse frames longer than their message (as the cantools decode command)",
+    )
     add_log_options(decode)
     decode.set_defaults(
         func=_run,
@@ -53,19 +72,73 @@ def add_parser(
 
 
 def _run(args: argparse.Namespace) -> int:
+    from vigateway.replay.fleet import default_jobs, expand_logs  # noqa: PLC0415
+
     db = load_dbc(args.dbc, strict=False)
     messages = check_names("message", args.messages, [m.name for m in db.messages])
     signals = check_names(
         "signal", args.signals, sorted({s.name for m in db.messages for s in m.signals})
     )
+    logs = [str(p) for p in expand_logs(args.logs)]
     out = Path(args.out) if args.out else None
-    check_not_an_input(out, args.logs)
+    check_not_an_input(out, logs)
     kind: Format = args.format or (
         "parquet" if out is not None and (out.is_dir() or not out.suffix) else "jsonl"
     )
-    frames = Frames(args.logs, strict=args.strict, progress=not args.no_progress)
-    result = decode_logs(frames, db, kind, out, messages=messages, signals=signals)
+    if kind == "jsonl" and (args.jobs or 1) > 1:
+        msg = "--jobs: JSONL is written in log order, by one process (use --format parquet or csv)"
+        raise ConfigError(msg)
+    jobs = min(args.jobs or (1 if kind == "jsonl" else default_jobs()), len(logs))
+    if jobs > 1 and out is not None:
+        return _fleet(args, [Path(p) for p in logs], out, kind, jobs, messages, signals)
+    frames = Frames(logs, strict=args.strict, progress=not args.no_progress)
+    result = decode_logs(
+        frames,
+        db,
+        kind,
+        out,
+        messages=messages,
+        signals=signals,
+        strict_length=args.strict_length,
+    )
     summary(result.counts, frames.bad, result.per_message, result.seconds, print_to=sys.stderr)
+    return 0
+
+
+def _fleet(  # noqa: PLR0913, PLR0917 (what _run worked out)
+    args: argparse.Namespace,
+    logs: list[Path],
+    out: Path,
+    kind: Format,
+    jobs: int,
+    messages: set[str] | None,
+    signals: set[str] | None,
+) -> int:
+    """Many logs in ``jobs`` processes: a line per log as it ends, then the summary."""
+    from vigateway.replay.fleet import decode_fleet  # noqa: PLC0415
+
+    def one(r: LogResult) -> None:
+        line = f"{r.log}: {r.counts['frames']} frames, {r.counts['decoded']} decoded, "
+        print(f"{line}{r.bad} malformed lines skipped; {r.seconds:.2f} s", file=sys.stderr)
+
+    started = time.perf_counter()
+    results = decode_fleet(
+        logs,
+        args.dbc,
+        out,
+        kind,
+        jobs=jobs,
+        messages=messages,
+        signals=signals,
+        strict=args.strict,
+        strict_length=args.strict_length,
+        progress=not args.no_progress,
+        on_log=one,
+    )
+    counts = sum((r.counts for r in results), Counter[str]())
+    per_message = sum((r.per_message for r in results), Counter[str]())
+    bad = sum(r.bad for r in results)
+    summary(counts, bad, per_message, time.perf_counter() - started, print_to=sys.stderr)
     return 0
 
 
@@ -80,11 +153,12 @@ def summary(
     """The decode's summary: counts, rate, the busiest messages, what was refused."""
     frames, decoded = counts["frames"], counts["decoded"]
     rate = frames / seconds if seconds > 0 else 0.0
-    errors = sum(n for k, n in counts.items() if k.startswith(("short_", "refused_", "bad_")))
+    refusals = ("short_", "long_", "refused_", "bad_")
+    errors = sum(n for k, n in counts.items() if k.startswith(refusals))
     print(
         f"{frames} frames, {decoded} decoded, {bad} malformed lines skipped,"
         f" {counts['unknown_id']} of unknown ids, {errors} not decodable"
-        f" (short, or refused by cantools), {counts['error_frame']} error frames,"
+        f" (short, too long, or refused by cantools), {counts['error_frame']} error frames,"
         f" {counts['remote']} remote; {seconds:.2f} s ({rate:,.0f} frames/s)",
         file=print_to,
     )
@@ -93,5 +167,5 @@ def summary(
     if len(per_message) > 10:
         print(f"  ... and {len(per_message) - 10} more messages", file=print_to)
     for key, n in sorted(counts.items()):
-        if key.startswith(("short_", "refused_", "bad_")):
+        if key.startswith(refusals):
             print(f"  {key}: {n}", file=print_to)
