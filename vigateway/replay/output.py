@@ -28,6 +28,7 @@ from typing import Any, BinaryIO, Literal
 
 import msgspec
 import numpy as np
+import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
@@ -57,44 +58,56 @@ class JsonlWriter:
         self._encoder = msgspec.json.Encoder()
 
     def write(self, batch: FrameBatch, decoded: list[Decoded]) -> None:
-        """The frames of one batch."""
-        records: list[tuple[int, dict[str, Any]]] = []
-        channels = batch.channels
+        """The frames of one batch, in log order.
+
+        Each message's rows are formatted from a template (one per set of signals present),
+        every value encoded once by msgspec for its whole column: the bytes a dict per row
+        encoded by msgspec would give, without the dict.
+        """
+        rows: list[npt.NDArray[np.intp]] = []
+        lines: list[bytes] = []
+        channels = [self._encoder.encode(c) for c in batch.channels]
         for d in decoded:
-            t = batch.t[d.rows].tolist()
-            ch = batch.channel[d.rows].tolist()
-            fid = batch.arbitration_id[d.rows].tolist()
+            t = self._encoded(batch.t[d.rows].tolist())
+            ch = [channels[c] for c in batch.channel[d.rows].tolist()]
+            fid = self._encoded(batch.arbitration_id[d.rows].tolist())
             names = list(d.columns)
-            values = [_json_values(d.columns[n]) for n in names]
-            masks = [d.present[n].tolist() if n in d.present else None for n in names]
-            plain = all(m is None for m in masks)
-            for k, row in enumerate(d.rows.tolist()):
-                if plain:
-                    signals = {n: v[k] for n, v in zip(names, values, strict=True)}
+            values = [self._encoded(_json_values(d.columns[n])) for n in names]
+            head = b'{"t":%b,"channel":%b,"id":%b,"message":' + _literal(
+                self._encoder.encode(d.message)
+            )
+            keys = [_literal(self._encoder.encode(n)) + b":" for n in names]
+            for picked, shown in _patterns(d, names):
+                fields = b",".join(keys[k] + b"%b" for k in shown)
+                template = head + b',"signals":{' + fields + b"}}\n"
+                columns = [t, ch, fid, *(values[k] for k in shown)]
+                if picked is None:
+                    lines.extend(template % row for row in zip(*columns, strict=True))
+                    rows.append(d.rows)
                 else:
-                    signals = {
-                        n: v[k]
-                        for n, v, m in zip(names, values, masks, strict=True)
-                        if m is None or m[k]
-                    }
-                records.append(
-                    (
-                        row,
-                        {
-                            "t": t[k],
-                            "channel": channels[ch[k]],
-                            "id": fid[k],
-                            "message": d.message,
-                            "signals": signals,
-                        },
-                    )
-                )
-        records.sort(key=lambda r: r[0])
-        encode = self._encoder.encode
+                    at = picked.tolist()
+                    lines.extend(template % tuple(c[i] for c in columns) for i in at)
+                    rows.append(d.rows[picked])
+        if not lines:
+            return
+        order = np.argsort(np.concatenate(rows), kind="stable").tolist()
         try:
-            self._file.write(b"".join(encode(r[1]) + b"\n" for r in records))
+            self._file.write(b"".join([lines[i] for i in order]))
         except OSError as err:
             raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
+
+    def _encoded(self, values: list[Any]) -> list[bytes]:
+        """Each value as JSON, the whole list encoded at once.
+
+        Split at the commas: a value with a comma of its own (none of a decoder's numbers,
+        nulls and "inf" strings has one) is encoded alone instead.
+        """
+        if not values:
+            return []
+        parts = self._encoder.encode(values)[1:-1].split(b",")
+        if len(parts) != len(values):
+            return [self._encoder.encode(v) for v in values]
+        return parts
 
     def close(self) -> None:
         """Flush (and close a file); a failure is an OutputError."""
@@ -144,6 +157,27 @@ def timestamps(t: np.ndarray[Any, Any], t_ns: np.ndarray[Any, Any] | None) -> pa
 def table_path(out: Path, message: str, part: str, kind: str) -> Path:
     """Where a message's part of the dataset goes."""
     return out / f"message={_safe(message)}" / f"{part}.{kind}"
+
+
+def _literal(text: bytes) -> bytes:
+    """Bytes for a %-template, as they are."""
+    return text.replace(b"%", b"%%")
+
+
+def _patterns(d: Decoded, names: list[str]) -> list[tuple[npt.NDArray[np.intp] | None, list[int]]]:
+    """The rows (None: all) of each set of signals present, and which signals those are."""
+    masks = [(k, d.present[n]) for k, n in enumerate(names) if n in d.present]
+    if not masks:
+        return [(None, list(range(len(names))))]
+    always = [k for k, n in enumerate(names) if n not in d.present]
+    bits = np.zeros(len(d.rows), np.int64)
+    for j, (_, mask) in enumerate(masks):
+        bits |= mask.astype(np.int64) << j
+    out: list[tuple[npt.NDArray[np.intp] | None, list[int]]] = []
+    for pattern in np.unique(bits).tolist():
+        shown = sorted(always + [k for j, (k, _) in enumerate(masks) if pattern >> j & 1])
+        out.append((np.flatnonzero(bits == pattern), shown))
+    return out
 
 
 def _non_finite(value: float) -> str:
