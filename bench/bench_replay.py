@@ -158,6 +158,86 @@ def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
     print(f"    (reading the file's lines: {frames / read_lines:,.0f} lines/s)")
 
 
+_NAIVE_PROCESS = """
+import sys, can, cantools
+db = cantools.database.load_file(sys.argv[1], strict=False)
+n = 0
+for msg in can.LogReader(sys.argv[2]):
+    try:
+        m = db.get_message_by_frame_id(msg.arbitration_id, msg.is_extended_id)
+        m.decode(bytes(msg.data), decode_choices=False)
+        n += 1
+    except (KeyError, cantools.database.DecodeError):
+        pass
+print(n)
+"""
+
+
+def _wall(command: list[str]) -> float:
+    start = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True)  # noqa: S603 (our own commands)
+    return time.perf_counter() - start
+
+
+def whole_processes(tmp: Path, frames: int, runs: int = 3) -> None:
+    """Whole processes on a generated log of the Honda Civic DBC (few signals per message).
+
+    Start-up, DBC load, read, decode, write; the best of ``runs`` each, ratios in one run.
+    """
+    civic = (
+        REALDATA
+        / "opendbc"
+        / "cantools_patched"
+        / "honda_civic_hatchback_ex_2017_can_generated.patched.dbc"
+    )
+    if not civic.exists():
+        print(f"  (skipped: {civic} is absent)")
+        return
+    db = cantools.database.load_file(str(civic), strict=False)
+    log = tmp / "civic.log"
+    generate(log, db, frames, 5000.0)
+    py = sys.executable
+    ours = [
+        py,
+        "-m",
+        "vigateway",
+        "replay",
+        "decode",
+        str(log),
+        "--dbc",
+        str(civic),
+        "--no-progress",
+    ]
+    commands = {
+        "naive loop (python-can + cantools), writing nothing": [
+            py,
+            "-c",
+            _NAIVE_PROCESS,
+            str(civic),
+            str(log),
+        ],
+        "python -m cantools decode": [
+            "sh",
+            "-c",
+            f"{py} -m cantools decode --no-strict {civic} < {log} > /dev/null",
+        ],
+        "vigateway replay decode -> parquet": [*ours, "--out", str(tmp / "wp"), "--jobs", "1"],
+        "vigateway replay decode -> jsonl": [*ours, "--out", str(tmp / "wp.jsonl")],
+        "python reads the file (floor)": [py, "-c", f"open({str(log)!r}, 'rb').read()"],
+        "python start, imports of vigateway replay (floor)": [
+            py,
+            "-c",
+            "import vigateway.replay.decode, vigateway.replay.output, cantools, can",
+        ],
+    }
+    best = {name: min(_wall(c) for _ in range(runs)) for name, c in commands.items()}
+    naive = best["naive loop (python-can + cantools), writing nothing"]
+    print(f"  generated Civic log, {frames:,} frames ({log.stat().st_size / 1e6:.0f} MB)")
+    for name, seconds in best.items():
+        rate = frames / seconds
+        print(f"    {name:52s} {seconds:6.2f} s {rate:12,.0f} frames/s  = {naive / seconds:5.1f}x")
+
+
 def playback(tmp: Path, db: cantools.database.can.Database) -> None:
     """Lateness of ``replay play`` at 2,000 frames/s."""
     log = tmp / "play.log"
@@ -187,6 +267,7 @@ def main() -> None:
         log = tmp / "generated.log"
         generate(log, db, args.frames, 5000.0)
         print("1. decode throughput (same machine, same run)")
+        whole_processes(tmp, args.frames)
         throughput(log, db_path, args.frames, tmp)
         honda = "cantools_patched/honda_civic_hatchback_ex_2017_can_generated.patched.dbc"
         for log_name, dbc in (

@@ -22,10 +22,11 @@ SUBCOMMANDS = ("run", "demo", "send", "monitor", "check", "sim", "explain", "rep
 """In ``--help``'s order; each is the module ``vigateway.cli.<name>``."""
 
 
-def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+def build_parser(only: str | None = None, nested: str | None = None) -> argparse.ArgumentParser:
     """The argument parser: with every subcommand, or only ``only`` whole ("": none).
 
-    The others are then names alone, so that their modules are not imported.
+    The others are then names alone, so that their modules are not imported; ``nested`` does
+    the same one level down (``replay decode`` imports no bus).
     """
     parser = argparse.ArgumentParser(
         prog="vigateway",
@@ -41,7 +42,10 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     for name in SUBCOMMANDS:
         if only is None or name == only:
             module = importlib.import_module(f"vigateway.cli.{name}")
-            module.add_subparser(subparsers, parents=[debug])
+            if nested is not None and hasattr(module, "SUBCOMMANDS"):
+                module.add_subparser(subparsers, parents=[debug], only=nested)
+            else:
+                module.add_subparser(subparsers, parents=[debug])
         else:
             subparsers.add_parser(name)
     return parser
@@ -49,9 +53,10 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 def _parser_for(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The parser that ``argv`` needs: its subcommand's alone, or none for ``--version``."""
-    command = next((a for a in argv if not a.startswith("-")), None)
+    words = [a for a in argv if not a.startswith("-")]
+    command = words[0] if words else None
     if command in SUBCOMMANDS:
-        return build_parser(command)
+        return build_parser(command, words[1] if len(words) > 1 else None)
     if "--version" in argv and "-h" not in argv and "--help" not in argv:
         return build_parser("")
     return build_parser()

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
-import can.cli
-
-from vigateway.bus import BusSettings
+if TYPE_CHECKING:
+    from vigateway.bus import BusSettings
 
 
 def port_number(text: str) -> int:
@@ -77,6 +77,8 @@ def add_bus_arguments(parser: argparse.ArgumentParser, *, config: bool = True) -
             "--config", required=True, metavar="FILE", help="the config file (TOML)"
         )
         parser.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
+    import can.cli  # noqa: PLC0415 (only the subcommands on a bus pay for python-can)
+
     can.cli.add_bus_arguments(
         parser,
         group_title="bus (python-can's options" + (", over the config's [bus])" if config else ")"),

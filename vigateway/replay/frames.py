@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import can
 import numpy as np
 import numpy.typing as npt
+
+if TYPE_CHECKING:
+    import can
 
 Array = npt.NDArray[Any]
 RX, TX = 1, 2

@@ -151,7 +151,7 @@ def timestamps(t: np.ndarray[Any, Any], t_ns: np.ndarray[Any, Any] | None) -> pa
         seconds = np.floor(t)
         fraction = np.round((t - seconds) * 1e9).astype(np.int64)
         t_ns = seconds.astype(np.int64) * 1_000_000_000 + fraction
-    return pa.array(t_ns, pa.timestamp("ns", tz="UTC"))
+    return from_numpy(t_ns.astype(np.int64, copy=False), arrow_type=pa.timestamp("ns", tz="UTC"))
 
 
 def table_path(out: Path, message: str, part: str, kind: str) -> Path:
@@ -315,18 +315,18 @@ class TableWriter:
 
 def arrow_table(batch: FrameBatch, d: Decoded) -> pa.Table:
     """One message's decoded frames of a batch as a table: the leading columns, the signals."""
-    names = pa.array(batch.channels, pa.string())
-    codes = pa.array(batch.channel[d.rows], pa.int32())
+    names = strings(batch.channels)
+    codes = from_numpy(batch.channel[d.rows].astype(np.int32, copy=False))
     logs = pa.DictionaryArray.from_arrays(
-        pa.array(np.zeros(len(d.rows), np.int32)), pa.array([batch.log], pa.string())
+        from_numpy(np.zeros(len(d.rows), np.int32)), strings([batch.log])
     )
     t = batch.t[d.rows]
     arrays = [
         logs,
         pa.DictionaryArray.from_arrays(codes, names),
-        pa.array(batch.arbitration_id[d.rows], pa.uint32()),
+        from_numpy(batch.arbitration_id[d.rows].astype(np.uint32, copy=False)),
         timestamps(t, None if batch.t_ns is None else batch.t_ns[d.rows]),
-        pa.array(t, pa.float64()),
+        from_numpy(t.astype(np.float64, copy=False)),
     ]
     fields = [pa.field(name, array.type) for name, array in zip(LEADING, arrays, strict=True)]
     for name, column in d.columns.items():
@@ -346,7 +346,37 @@ def _arrow(column: np.ndarray[Any, Any], nulls: np.ndarray[Any, Any] | None) -> 
             return pa.array(values)
         except (pa.ArrowException, OverflowError):  # an integer past 64 bits
             return pa.array([None if v is None else str(v) for v in values], pa.string())
-    return pa.array(column, mask=nulls)
+    return from_numpy(column, nulls)
+
+
+def from_numpy(
+    values: np.ndarray[Any, Any],
+    nulls: np.ndarray[Any, Any] | None = None,
+    arrow_type: pa.DataType | None = None,
+) -> pa.Array:
+    """A numeric (or bool) column as an Arrow array over the same memory.
+
+    Built from buffers: ``pa.array`` first asks whether its argument is a pandas object, and
+    that imports pandas where it is installed (a quarter of a second of a short decode).
+    """
+    values = np.ascontiguousarray(values)
+    kind = arrow_type if arrow_type is not None else pa.from_numpy_dtype(values.dtype)
+    validity, null_count = None, 0
+    if nulls is not None and nulls.any():
+        validity = pa.py_buffer(np.packbits(~nulls, bitorder="little"))
+        null_count = int(nulls.sum())
+    bits = values.dtype == np.bool_
+    data = pa.py_buffer(np.packbits(values, bitorder="little") if bits else values)
+    return pa.Array.from_buffers(kind, len(values), [validity, data], null_count=null_count)
+
+
+def strings(items: list[str]) -> pa.Array:
+    """Strings as an Arrow array (from buffers, as :func:`from_numpy`)."""
+    encoded = [item.encode("utf-8", "surrogateescape") for item in items]
+    offsets = np.zeros(len(encoded) + 1, np.int32)
+    np.cumsum([len(e) for e in encoded], out=offsets[1:])
+    buffers = [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))]
+    return pa.Array.from_buffers(pa.string(), len(encoded), buffers)
 
 
 COMMON_METADATA = "_common_metadata"

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from pathlib import Path
-
-import can
+from typing import TYPE_CHECKING
 
 from vigateway.replay.candump import LogError, OnBad, read_candump
 from vigateway.replay.frames import FrameBatch, batch_of
@@ -18,6 +17,9 @@ from vigateway.replay.frames import FrameBatch, batch_of
 CANDUMP = (".log", ".candump", ".txt")
 PYTHON_CAN = (".asc", ".blf", ".trc", ".csv", ".mf4", ".db")
 _BATCH = 50_000
+
+if TYPE_CHECKING:
+    import can
 
 
 def is_candump(path: Path) -> bool:
@@ -46,6 +48,8 @@ def read_log(
 
 
 def _python_can(path: Path) -> Iterator[FrameBatch]:
+    import can  # noqa: PLC0415 (a candump log needs no python-can: its import is 0.1 s)
+
     try:
         reader = can.LogReader(str(path))
     except (ValueError, OSError, can.CanError) as err:

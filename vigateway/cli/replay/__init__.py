@@ -12,18 +12,24 @@ Numpy, pyarrow and tqdm load only here.
 from __future__ import annotations
 
 import argparse
+import importlib
 
-from vigateway.cli.replay import decode, gateway, play, vi
+SUBCOMMANDS = ("decode", "play", "vi", "gateway")
+"""Each is the module ``vigateway.cli.replay.<name>``."""
 
 
 def add_subparser(
     subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
     parents: list[argparse.ArgumentParser],
+    only: str | None = None,
 ) -> None:
-    """Register ``replay`` and its subcommands (one module each)."""
+    """Register ``replay`` and its subcommands (``only``: that one whole, the others by name)."""
     parser = subparsers.add_parser(
         "replay", help="decode, play or test against CAN logs", parents=parents
     )
     sub = parser.add_subparsers(dest="replay_command", required=True, metavar="SUBCOMMAND")
-    for command in (decode, play, vi, gateway):
-        command.add_parser(sub, parents)
+    for name in SUBCOMMANDS:
+        if only is None or name == only or only not in SUBCOMMANDS:
+            importlib.import_module(f"vigateway.cli.replay.{name}").add_parser(sub, parents)
+        else:
+            sub.add_parser(name)
