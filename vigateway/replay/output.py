@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import operator
 import os
 import re
 import sys
@@ -56,6 +57,9 @@ class JsonlWriter:
         self._own = out is not None
         self._name = str(out) if out is not None else "stdout"
         self._encoder = msgspec.json.Encoder()
+        # Written in a thread (a write lets go of the GIL) while the next batch is parsed.
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replay-jsonl")
+        self._pending: Future[int] | None = None
 
     def write(self, batch: FrameBatch, decoded: list[Decoded]) -> None:
         """The frames of one batch, in log order.
@@ -91,8 +95,17 @@ class JsonlWriter:
         if not lines:
             return
         order = np.argsort(np.concatenate(rows), kind="stable").tolist()
+        text = b"".join(operator.itemgetter(*order)(lines) if len(order) > 1 else lines)
+        self._wait()
+        self._pending = self._pool.submit(self._file.write, text)
+
+    def _wait(self) -> None:
+        """The write under way done; its failure is an OutputError."""
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return
         try:
-            self._file.write(b"".join([lines[i] for i in order]))
+            pending.result()
         except OSError as err:
             raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
 
@@ -112,15 +125,23 @@ class JsonlWriter:
     def close(self) -> None:
         """Flush (and close a file); a failure is an OutputError."""
         try:
+            self._wait()
+            self._pool.shutdown()
             self._file.flush()
             if self._own:
                 self._file.close()
+        except OutputError:
+            self.abort()
+            raise
         except OSError as err:
             self.abort()
             raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
 
     def abort(self) -> None:
         """Give up after an error: close quietly (and leave stdout harmless for the exit)."""
+        with contextlib.suppress(Exception):
+            self._wait()
+        self._pool.shutdown(wait=True)
         with contextlib.suppress(OSError):
             self._file.flush()
         if self._own:
