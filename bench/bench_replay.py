@@ -108,6 +108,11 @@ def naive_jsonl(log: Path, db: cantools.database.can.Database, out: Path) -> int
     return decoded
 
 
+def best(runs: int, fn: object) -> float:
+    """The least seconds of ``runs`` calls of ``fn()``."""
+    return min(timed(fn) for _ in range(runs))
+
+
 def timed(fn: object) -> float:
     """Seconds that ``fn()`` took."""
     assert callable(fn)
@@ -143,11 +148,12 @@ def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
     command line's wall time, interpreter start and DBC load included, is given beside.
     """
     db = cantools.database.load_file(str(db_path), strict=False)
-    ours_pq = timed(lambda: decode_logs(read_candump(log), db, "parquet", tmp / "ours_pq"))
-    ours_jl = timed(lambda: decode_logs(read_candump(log), db, "jsonl", tmp / "ours.jsonl"))
+    runs = 3 if frames < 200_000 else 1  # short logs: the best of three (a noisy machine)
+    ours_pq = best(runs, lambda: decode_logs(read_candump(log), db, "parquet", tmp / "ours_pq"))
+    ours_jl = best(runs, lambda: decode_logs(read_candump(log), db, "jsonl", tmp / "ours.jsonl"))
     cli_pq, _ = ours(log, db_path, tmp / "cli_pq", "parquet")
-    naive_pq = timed(lambda: naive_parquet(log, db, tmp / "naive_pq"))
-    naive_jl = timed(lambda: naive_jsonl(log, db, tmp / "naive.jsonl"))
+    naive_pq = best(runs, lambda: naive_parquet(log, db, tmp / "naive_pq"))
+    naive_jl = best(runs, lambda: naive_jsonl(log, db, tmp / "naive.jsonl"))
     read_lines = timed(lambda: sum(1 for _ in log.open("rb")))
     print(f"  {log.name}: {frames:,} frames, DBC {db_path.name}")
     print(f"    naive -> parquet {frames / naive_pq:12,.0f} frames/s")

@@ -163,7 +163,10 @@ class Decoder:
         chosen = [m for m in db.messages if messages is None or m.name in messages]
         self.strict_length = strict_length
         """Refuse frames longer than their message too (as the ``cantools decode`` CLI does)."""
-        self.messages = {_key(m.frame_id, m.is_extended_frame): _Message(m) for m in chosen}
+        self._chosen = {_key(m.frame_id, m.is_extended_frame): m for m in chosen}
+        self.messages: dict[int, _Message] = {}
+        """The messages compiled so far: each on its first frame (a short log of a large DBC
+        compiles a few of its hundreds)."""
         self.signals = signals
         self.counts: Counter[str] = Counter()
         """frames, decoded, unknown_id, remote, error_frame, and errors per message."""
@@ -187,7 +190,7 @@ class Decoder:
         out: list[Decoded] = []
         known = 0
         for rows in np.split(order, cuts) if len(order) else []:
-            message = self.messages.get(int(ids[rows[0]]))
+            message = self._compiled(int(ids[rows[0]]))
             if message is None:
                 continue
             known += len(rows)
@@ -196,6 +199,12 @@ class Decoder:
                 out.append(decoded)
         self.counts["unknown_id"] += len(order) - known
         return out
+
+    def _compiled(self, key: int) -> _Message | None:
+        message = self.messages.get(key)
+        if message is None and key in self._chosen:
+            message = self.messages[key] = _Message(self._chosen[key])
+        return message
 
     def _message(
         self, m: _Message, batch: FrameBatch, rows: npt.NDArray[np.intp]
