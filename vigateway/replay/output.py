@@ -314,7 +314,11 @@ class TableWriter:
             msg = f"{self._out}: cannot write: {failed[0]} (unfinished tables removed)"
             raise OutputError(msg)
         if self._common_metadata:
-            write_common_metadata(self._out)
+            known = {
+                table_path(self._out, message, self._part, self._kind): schema
+                for message, schema in self._schemas.items()
+            }
+            write_common_metadata(self._out, known)
 
     def abort(self) -> None:
         """Give up after an error: every table is unfinished, none is left behind."""
@@ -403,14 +407,19 @@ def strings(items: list[str]) -> pa.Array:
 COMMON_METADATA = "_common_metadata"
 
 
-def write_common_metadata(out: Path) -> pa.Schema | None:
+def write_common_metadata(
+    out: Path, known: dict[Path, pa.Schema] | None = None
+) -> pa.Schema | None:
     """The dataset's schema, every table's columns and ``message``, as ``OUT/_common_metadata``.
 
     Engines that take a dataset's schema from its first file (pyarrow.dataset, pandas, Polars)
     read every message's signals with it; types that differ between messages are promoted
     (an integer signal and a float one of the same name: float). None when no table is there.
+    ``known``: the schemas of the files just written (the others are read from their footers).
     """
-    schemas = [pq.read_schema(path) for path in sorted(out.glob("message=*/*.parquet"))]
+    known = known or {}
+    paths = sorted(out.glob("message=*/*.parquet"))
+    schemas = [known[p] if p in known else pq.read_schema(p) for p in paths]
     if not schemas:
         return None
     schema = pa.unify_schemas(schemas, promote_options="permissive")
