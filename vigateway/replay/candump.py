@@ -288,7 +288,7 @@ def _hex_values(m: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
 
     A table lookup: 2.4 times faster here than the arithmetic on whole arrays it replaced.
     """
-    out: npt.NDArray[np.uint8] = _HEX[m]
+    out: npt.NDArray[np.uint8] = np.take(_HEX, m)
     return out
 
 
