@@ -108,6 +108,11 @@ def naive_jsonl(log: Path, db: cantools.database.can.Database, out: Path) -> int
     return decoded
 
 
+def fresh(tmp: Path) -> Path:
+    """A new output folder (a dataset is never written over another)."""
+    return Path(tempfile.mkdtemp(dir=tmp)) / "out"
+
+
 def best(runs: int, fn: object) -> float:
     """The least seconds of ``runs`` calls of ``fn()``."""
     return min(timed(fn) for _ in range(runs))
@@ -149,10 +154,10 @@ def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
     """
     db = cantools.database.load_file(str(db_path), strict=False)
     runs = 3 if frames < 200_000 else 1  # short logs: the best of three (a noisy machine)
-    ours_pq = best(runs, lambda: decode_logs(read_candump(log), db, "parquet", tmp / "ours_pq"))
+    ours_pq = best(runs, lambda: decode_logs(read_candump(log), db, "parquet", fresh(tmp)))
     ours_jl = best(runs, lambda: decode_logs(read_candump(log), db, "jsonl", tmp / "ours.jsonl"))
-    cli_pq, _ = ours(log, db_path, tmp / "cli_pq", "parquet")
-    naive_pq = best(runs, lambda: naive_parquet(log, db, tmp / "naive_pq"))
+    cli_pq, _ = ours(log, db_path, fresh(tmp), "parquet")
+    naive_pq = best(runs, lambda: naive_parquet(log, db, fresh(tmp)))
     naive_jl = best(runs, lambda: naive_jsonl(log, db, tmp / "naive.jsonl"))
     read_lines = timed(lambda: sum(1 for _ in log.open("rb")))
     print(f"  {log.name}: {frames:,} frames, DBC {db_path.name}")
@@ -179,7 +184,8 @@ print(n)
 """
 
 
-def _wall(command: list[str]) -> float:
+def _wall(command: list[str], tmp: Path) -> float:
+    command = [str(fresh(tmp)) if c == "{fresh}" else c for c in command]
     start = time.perf_counter()
     subprocess.run(command, check=True, capture_output=True)  # noqa: S603 (our own commands)
     return time.perf_counter() - start
@@ -227,7 +233,7 @@ def whole_processes(tmp: Path, frames: int, runs: int = 3) -> None:
             "-c",
             f"{py} -m cantools decode --no-strict {civic} < {log} > /dev/null",
         ],
-        "vigateway replay decode -> parquet": [*ours, "--out", str(tmp / "wp"), "--jobs", "1"],
+        "vigateway replay decode -> parquet": [*ours, "--out", "{fresh}", "--jobs", "1"],
         "vigateway replay decode -> jsonl": [*ours, "--out", str(tmp / "wp.jsonl")],
         "python reads the file (floor)": [py, "-c", f"open({str(log)!r}, 'rb').read()"],
         "python start, imports of vigateway replay (floor)": [
@@ -236,7 +242,7 @@ def whole_processes(tmp: Path, frames: int, runs: int = 3) -> None:
             "import vigateway.replay.decode, vigateway.replay.output, cantools, can",
         ],
     }
-    best = {name: min(_wall(c) for _ in range(runs)) for name, c in commands.items()}
+    best = {name: min(_wall(c, tmp) for _ in range(runs)) for name, c in commands.items()}
     naive = best["naive loop (python-can + cantools), writing nothing"]
     print(f"  generated Civic log, {frames:,} frames ({log.stat().st_size / 1e6:.0f} MB)")
     for name, seconds in best.items():

@@ -130,3 +130,19 @@ def test_pyarrow_pandas_and_polars_read_it_with_its_schema(
     assert dict(zip(by_message["message"], by_message["len"], strict=True)) == counts
     stats = lazy.select(polars.col(signal).min().alias("lo"), polars.col(signal).max().alias("hi"))
     assert stats.collect().row(0) == pytest.approx((low, high))
+
+
+def test_a_folder_that_holds_a_dataset_is_not_written_over(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "car.log"
+    vehicle_log(log, 0.5)
+    out = tmp_path / "dataset"
+    argv = ["replay", "decode", str(log), "--dbc", str(DBC), "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    before = sorted(str(p) for p in out.rglob("*"))
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {out}: holds a dataset already (_common_metadata, message=")
+    assert sorted(str(p) for p in out.rglob("*")) == before

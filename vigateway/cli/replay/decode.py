@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
 from vigateway.cli.options import add_log_options, jobs_number, names
-from vigateway.errors import ConfigError
+from vigateway.errors import ConfigError, OutputError
 from vigateway.files import load_dbc
 from vigateway.replay.decode import check_names, decode_logs
 from vigateway.replay.logs import Frames, check_not_an_input
@@ -85,6 +85,8 @@ def _run(args: argparse.Namespace) -> int:
     kind: Format = args.format or (
         "parquet" if out is not None and (out.is_dir() or not out.suffix) else "jsonl"
     )
+    if kind != "jsonl" and out is not None and out.is_dir():
+        check_no_dataset(out)
     if kind == "jsonl" and (args.jobs or 1) > 1:
         msg = "--jobs: JSONL is written in log order, by one process (use --format parquet or csv)"
         raise ConfigError(msg)
@@ -140,6 +142,15 @@ def _fleet(  # noqa: PLR0913, PLR0917 (what _run worked out)
     bad = sum(r.bad for r in results)
     summary(counts, bad, per_message, time.perf_counter() - started, print_to=sys.stderr)
     return 0
+
+
+def check_no_dataset(out: Path) -> None:
+    """Refuse a folder that holds a dataset: the new tables would mix with the old ones."""
+    old = sorted(p.name for p in out.iterdir() if p.name.startswith(("message=", "_common_")))
+    if old:
+        shown = ", ".join(old[:3]) + (", ..." if len(old) > 3 else "")
+        msg = f"{out}: holds a dataset already ({shown}): decode into a new folder, or remove it"
+        raise OutputError(msg)
 
 
 def summary(
