@@ -113,3 +113,21 @@ def test_a_real_log(tmp_path: Path) -> None:
     assert (
         _same(cantools.database.load_file(str(dbc), strict=False), list(read_candump(log))) > 1000
     )
+
+
+def test_a_multiplexer_with_more_branches_than_a_word_has_bits() -> None:
+    signals = "".join(f' SG_ S{i} m{i} : 8|8@1+ (1,0) [0|255] "" X\n' for i in range(1, 71))
+    text = (
+        f'VERSION ""\nBU_: X\nBO_ 256 Big: 8 X\n SG_ Sel M : 0|8@1+ (1,0) [0|255] "" X\n{signals}'
+    )
+    db = cantools.database.load_string(text, "dbc")
+    frames = [
+        can.Message(
+            timestamp=k,
+            arbitration_id=0x100,
+            is_extended_id=False,
+            data=bytes([sel, k % 256]) + bytes(6),
+        )
+        for k, sel in enumerate([*range(1, 71), *range(70, 0, -1)])
+    ]
+    assert _same(db, [batch_of(frames)]) == 140

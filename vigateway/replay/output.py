@@ -191,13 +191,13 @@ def _patterns(d: Decoded, names: list[str]) -> list[tuple[npt.NDArray[np.intp] |
     if not masks:
         return [(None, list(range(len(names))))]
     always = [k for k, n in enumerate(names) if n not in d.present]
-    bits = np.zeros(len(d.rows), np.int64)
-    for j, (_, mask) in enumerate(masks):
-        bits |= mask.astype(np.int64) << j
+    matrix = np.stack([mask for _, mask in masks], axis=1)  # a row per frame, a column per mask
+    patterns, inverse = np.unique(matrix, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
     out: list[tuple[npt.NDArray[np.intp] | None, list[int]]] = []
-    for pattern in np.unique(bits).tolist():
-        shown = sorted(always + [k for j, (k, _) in enumerate(masks) if pattern >> j & 1])
-        out.append((np.flatnonzero(bits == pattern), shown))
+    for p, pattern in enumerate(patterns.tolist()):
+        shown = sorted(always + [k for (k, _), on in zip(masks, pattern, strict=True) if on])
+        out.append((np.flatnonzero(inverse == p), shown))
     return out
 
 
