@@ -102,13 +102,13 @@ def decode_log(
             parts.append(table.add_column(5, "message", pa.array([d.message] * len(d.rows))))
             lines.append(batch.line[d.rows])
     if not parts:
-        return arrow_table_of_nothing()
+        return _empty_table()
     table = pa.concat_tables(parts, promote_options="permissive")
     order = np.argsort(np.concatenate(lines), kind="stable")
     return table.take(pa.array(order))
 
 
-def arrow_table_of_nothing() -> pa.Table:
+def _empty_table() -> pa.Table:
     """The leading columns and ``message``, with no rows."""
     import pyarrow as pa  # noqa: PLC0415
 
