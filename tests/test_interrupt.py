@@ -83,7 +83,7 @@ def test_ctrl_c_in_run_is_130_and_sigterm_is_0() -> None:
     config = str(ROOT / "configs" / "sim.toml")
     status, _, err = _signal_after(_start("run", "--config", config), '"ready"', signal.SIGINT)
     assert status == 130, err
-    assert err.strip().splitlines()[-1] == "interrupted: disengaged at standstill"
+    assert err.strip().splitlines()[-1] == "interrupted: it was not engaged"
     status, _, err = _signal_after(_start("run", "--config", config), '"ready"', signal.SIGTERM)
     assert status == 0, err
     assert "interrupted" not in err

@@ -498,7 +498,8 @@ class Gateway:
         speed = self.sm.odometry.velocity_mps
         moving = not s.may_disengage(self.clock(), speed)
         self.log.info("stopping", moving=moving)
-        self.handed_back = "disengaged at standstill"
+        engaged = self.platform.engaged
+        self.handed_back = "disengaged at standstill" if engaged else "it was not engaged"
         if self.platform.engaged and moving:
             s.stop(StopReason.SHUTDOWN, self.clock(), self._sent_motion)
             while not s.may_disengage(self.clock(), self.sm.odometry.velocity_mps):
