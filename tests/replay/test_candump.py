@@ -183,3 +183,14 @@ def test_an_id_over_29_bits_is_refused_with_its_line(ident: str) -> None:
     assert [f[0] for f in frames] == [1, 3]
     assert [b.line for b in bad] == [2]
     assert "bits above the 29 of an extended id" in bad[0].reason
+
+
+@pytest.mark.parametrize("stamp", ["90000000000000.1", "9223372036.000001", "1" * 40 + ".5"])
+def test_a_timestamp_past_the_nanosecond_range_is_refused_with_its_line(stamp: str) -> None:
+    frames, bad = _parse("(9223372035.999999) can0 123#01", f"({stamp}) can0 123#01")
+    assert [f[0] for f in frames] == [1]
+    assert [b.line for b in bad] == [2]
+    assert "April 2262" in bad[0].reason
+    batch, _ = parse_chunk(b"(9223372035.999999) can0 123#01\n", 1, print)
+    assert batch.t_ns is not None
+    assert batch.t_ns.tolist() == [9_223_372_035_999_999_000]

@@ -146,3 +146,13 @@ def test_a_folder_that_holds_a_dataset_is_not_written_over(
     err = capsys.readouterr().err
     assert err.startswith(f"error: {out}: holds a dataset already (_common_metadata, message=")
     assert sorted(str(p) for p in out.rglob("*")) == before
+
+
+def test_timestamps_of_doubles_outside_the_nanosecond_range_are_null() -> None:
+    import numpy as np  # noqa: PLC0415
+
+    from vigateway.replay.output import timestamps  # noqa: PLC0415
+
+    got = timestamps(np.array([1.5, np.nan, 1e300, -1e12, -np.inf]), None)
+    assert got.null_count == 4
+    assert got.cast("int64").to_pylist() == [1_500_000_000, None, None, None, None]

@@ -153,6 +153,8 @@ class JsonlWriter:
             os.close(devnull)
 
 
+_NS_SECONDS = 9_223_372_035.0
+"""Seconds whose nanoseconds fit an int64 (to April 2262, back to 1677)."""
 LEADING = ("log", "channel", "frame_id", "timestamp", "t")
 """The columns before the signals, in every table (and ``message``, the partition)."""
 _RESERVED = {name.casefold() for name in (*LEADING, "message")}
@@ -166,13 +168,18 @@ def column_name(signal: str) -> str:
 def timestamps(t: np.ndarray[Any, Any], t_ns: np.ndarray[Any, Any] | None) -> pa.Array:
     """TIMESTAMP (ns, UTC), from the log's own digits where the reader kept them (candump).
 
-    Else the nearest nanosecond of each double (python-can's formats give seconds only).
+    Else the nearest nanosecond of each double (python-can's formats give seconds only); a
+    double outside the range of int64 nanoseconds (or NaN) is a null timestamp.
     """
-    if t_ns is None:
-        seconds = np.floor(t)
-        fraction = np.round((t - seconds) * 1e9).astype(np.int64)
-        t_ns = seconds.astype(np.int64) * 1_000_000_000 + fraction
-    return from_numpy(t_ns.astype(np.int64, copy=False), arrow_type=pa.timestamp("ns", tz="UTC"))
+    kind = pa.timestamp("ns", tz="UTC")
+    if t_ns is not None:
+        return from_numpy(t_ns.astype(np.int64, copy=False), arrow_type=kind)
+    outside = ~(np.abs(t) <= _NS_SECONDS)  # NaN too: null, not a wrapped integer
+    t = np.where(outside, 0.0, t)
+    seconds = np.floor(t)
+    fraction = np.round((t - seconds) * 1e9).astype(np.int64)
+    ns = seconds.astype(np.int64) * 1_000_000_000 + fraction
+    return from_numpy(ns, outside if outside.any() else None, arrow_type=kind)
 
 
 def table_path(out: Path, message: str, part: str, kind: str) -> Path:
