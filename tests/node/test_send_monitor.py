@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import asyncio
 import io
 import json
 import re
@@ -254,3 +255,16 @@ async def test_send_signs_with_a_key_file(tmp_path: Path) -> None:
         assert rig.gateway.link.counts["accepted"] > 10
         counts = rig.gateway.link.counts
         assert counts["rejected_bad_mac"] == counts["rejected_replay"] == 0
+
+
+@pytest.mark.asyncio
+async def test_a_rate_near_zero_still_ends_at_the_timeout() -> None:
+    # Real time: one command, then no sleep of 1e300 seconds (the wait is bounded by the end).
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))
+        port = silent.getsockname()[1]
+        options = ["--rate", "1e-300", "--duration", "0.5", "--timeout", "0.3"]
+        out, err = io.StringIO(), io.StringIO()
+        status = await asyncio.wait_for(send(_send_args(port, *options), out, err), 60)
+    assert status == 1
+    assert err.getvalue().startswith("error: no gateway answered")

@@ -16,7 +16,7 @@ from enum import IntEnum
 from typing import Any, TextIO
 
 from vigateway.cli.options import positive_number
-from vigateway.cli.send import add_link_arguments
+from vigateway.cli.send import add_link_arguments, no_answer
 from vigateway.link.auth import load_key
 from vigateway.link.client import GatewayClient
 from vigateway.messages import Blinker, Gear, Headlight, ReportedMode, Wiper
@@ -180,7 +180,7 @@ async def monitor(  # noqa: PLR0913 (the link, the view's bounds, where it goes)
                 out.write("\x1b[H\x1b[2J" + render(latest, reports, color=True) + "\n")
             elif not latest and loop.time() - start >= timeout:
                 errors = err if err is not None else sys.stderr
-                errors.write(f"error: no gateway answered at {host}:{port} within {timeout:g} s\n")
+                errors.write(no_answer(host, port, timeout))
                 return 1
             out.flush()
             await asyncio.sleep(0.2)

@@ -106,6 +106,11 @@ def add_subparser(
     )
 
 
+def no_answer(host: str, port: int, timeout: float) -> str:
+    """The error line of a client that heard nothing from the gateway."""
+    return f"error: no gateway answered at {host}:{port} within {timeout:g} s\n"
+
+
 def load_script(path: str) -> list[dict[str, object]]:
     """The messages of a JSON-lines script; a bad line is an error naming its number."""
     out = []
@@ -236,8 +241,9 @@ async def _stream(session: Session, args: argparse.Namespace) -> None:
     messages = load_script(args.script) if args.script else _steady(args)
     state = state_command(args)
     start = loop.time()
+    end = start + args.duration
     i, state_at = 0, start
-    while loop.time() < start + args.duration:
+    while loop.time() < end:
         if state is not None and loop.time() >= state_at:
             session.put(state)  # again now and then, as a stack does (UDP may drop)
             state_at += _STATE_EVERY_S
@@ -249,7 +255,9 @@ async def _stream(session: Session, args: argparse.Namespace) -> None:
         session.collect()
         if not session.answered and loop.time() - start >= args.timeout:
             return
-        await asyncio.sleep(1 / args.rate)
+        # Never past the end, nor past the timeout while nobody answered (--rate 1e-300).
+        until = end if session.answered else min(end, start + args.timeout)
+        await asyncio.sleep(max(0.0, min(1 / args.rate, until - loop.time())))
 
 
 async def send(
@@ -286,8 +294,7 @@ async def send(
     finally:
         client.close()
     if not session.answered:
-        where = f"{args.host}:{args.port}"
-        errors.write(f"error: no gateway answered at {where} within {args.timeout:g} s\n")
+        errors.write(no_answer(args.host, args.port, args.timeout))
         return 1
     errors.write(session.summary() + "\n")
     return 0 if session.accepted_any() else 1
