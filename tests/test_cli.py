@@ -49,6 +49,16 @@ def test_demo_rejects_bad_speed(capsys: pytest.CaptureFixture[str], speed: str) 
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize("ms", ["0", "-5", "nan", "inf", "soon", "1e9"])
+def test_sim_rejects_a_bad_enable_timeout(capsys: pytest.CaptureFixture[str], ms: str) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["sim", "--config", "configs/vcan0.toml", "--enable-timeout", ms])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{ms!r} is not a time in (0, 3.6e+06] milliseconds" in err
+    assert "Traceback" not in err
+
+
 def test_module_entry_point_and_version() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "vigateway", "--version"], capture_output=True, text=True, check=True

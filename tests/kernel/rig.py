@@ -33,12 +33,14 @@ import can
 
 from vigateway.link.client import GatewayClient
 from vigateway.messages import (
+    NS_PER_MS,
     AckermannControlCommand,
     AckermannLateralCommand,
     Gear,
     LongitudinalCommand,
     VehicleStateCommand,
 )
+from vigateway.sim.ecu import ENABLE_TIMEOUT_NS
 
 ROOT = Path(__file__).resolve().parents[2]
 VCAN0 = ROOT / "configs" / "vcan0.toml"
@@ -311,7 +313,12 @@ async def gateway(
 async def vehicle(
     procs: list[Process], channel: str, workdir: Path, *extra: str, config: Path | None = None
 ) -> Process:
-    """``vigateway sim`` on ``channel``, started (its first report sent)."""
+    """``vigateway sim`` on ``channel``, started (its first report sent).
+
+    Under emulation the vehicle's own command timeout (it drops out of by-wire when the enable
+    requests stop) is ``SLOW`` times longer too, as the gateway's deadlines are.
+    """
+    stretched = ("--enable-timeout", f"{ENABLE_TIMEOUT_NS / NS_PER_MS * SLOW:g}")
     sim = await Process.start(
         "vehicle",
         "vigateway",
@@ -320,6 +327,7 @@ async def vehicle(
         str(config or tier_config(workdir)),
         "--channel",
         channel,
+        *(stretched if SLOW != 1 else ()),
         *extra,
         workdir=workdir,
     )

@@ -13,6 +13,7 @@ from pathlib import Path
 import can
 import msgspec
 import pytest
+import structlog.testing
 
 from vigateway.errors import BusError
 from vigateway.link import protocol
@@ -28,6 +29,7 @@ from vigateway.messages import (
 )
 from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase, StopReason
+from vigateway.sim.ecu import ENABLE_TIMEOUT_NS
 
 from .harness import drive, loop_ns, running
 
@@ -364,3 +366,27 @@ async def test_a_driver_override_is_a_critical_stop_until_engaged_again() -> Non
         rig.engage()
         await rig.until(lambda: rig.gateway.supervisor.phase is Phase.ACTIVE, 10)
         await rig.until(lambda: rig.gateway.platform.engaged, 10)
+
+
+async def test_a_vehicle_that_drops_out_of_by_wire_is_an_error_until_engaged_again() -> None:
+    async with running() as rig, rig.streaming():
+        await rig.engage_and_drive(2.0)
+        speed = rig.ecu.model.velocity_mps
+        assert speed > 1.0
+        rig.client.drain()
+        with structlog.testing.capture_logs() as logs:
+            # The kit judges the gateway's commands late (a stall, a loaded bus) and drops out.
+            rig.ecu.enable_timeout_ns = 1
+            await rig.until(lambda: not rig.gateway.platform.engaged, 5)
+            rig.ecu.enable_timeout_ns = ENABLE_TIMEOUT_NS
+            status = await rig.client.wait_for("status", lambda s: not s["engaged"])
+        [event] = [e for e in logs if e["event"] == "dbw_dropped_out"]
+        assert event["log_level"] == "error"
+        assert event["velocity_mps"] == pytest.approx(speed, abs=1.0)
+        assert event["phase"] == "active"
+        assert status["counters"]["dbw_dropped_out"] == 1
+        # The gateway does not take the car back by itself: the stack's engage does.
+        await asyncio.sleep(1.0)
+        assert not rig.ecu.model.dbw_engaged
+        rig.engage()
+        await rig.until(lambda: rig.gateway.platform.engaged and rig.ecu.model.dbw_engaged, 10)

@@ -22,6 +22,7 @@ from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.interface import PlatformStatus
 from vigateway.platforms.mapping import load_mapping
 from vigateway.safety import DbwState
+from vigateway.sim.ecu import SimEcu
 
 from .rig import RAPTOR_DBC, ROOT, Rig
 
@@ -193,3 +194,29 @@ def test_a_frame_that_failed_to_go_out_uses_no_counter_value() -> None:
     platform.send_control_command(VehicleControlCommand())
     counters = [codec.decode(bytes(f.data)).counter for f in sent if f.arbitration_id == 0x100]
     assert counters == [0, 1]  # the receiver sees no gap
+
+
+@pytest.mark.parametrize("timeout_ms", [200, 1_000])
+def test_the_vehicle_drops_out_when_enable_requests_stop_for_its_timeout(timeout_ms: int) -> None:
+    rig = engaged_rig()
+    rig.ecu.enable_timeout_ns = timeout_ms * 1_000_000
+    assert rig.ecu.model.dbw_engaged
+    # 500 ms with no command frame: the gateway stalled, the vehicle's own timeout judges it.
+    rig.now_ns += 500 * 1_000_000
+    rig.ecu.step(rig.now_ns)
+    assert rig.ecu.model.dbw_engaged is (timeout_ms > 500)
+    for frame in rig.ecu.due_reports(rig.now_ns):
+        rig.vehicle_bus.send(frame)
+    while (frame := rig.gateway_bus.recv(timeout=0)) is not None:
+        rig.platform.update(frame, rig.now_ns)
+    # The dropped-out vehicle is reported disengaged: the gateway stops asking (it re-engages
+    # only when the stack asks again).
+    assert rig.platform.engaged is (timeout_ms > 500)
+    rig.close()
+
+
+def test_a_vehicle_timeout_that_is_not_positive_is_refused() -> None:
+    rig = Rig("reference")
+    with pytest.raises(ValueError, match="enable_timeout_ns"):
+        SimEcu(rig.platform.mapping, enable_timeout_ns=0)
+    rig.close()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import math
 import signal
 import sys
 
@@ -19,11 +20,13 @@ from vigateway.cli.ending import after_stop, stop_on_signals
 from vigateway.cli.options import add_bus_arguments, bus_settings
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
+from vigateway.messages import NS_PER_MS
 from vigateway.node.system import config_bus
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform, no_bus
-from vigateway.sim.ecu import Faults, SimEcu, serve
+from vigateway.sim.ecu import ENABLE_TIMEOUT_NS, Faults, SimEcu, serve
 
+_MAX_TIMEOUT_MS = 3_600_000.0  # an hour: beyond it, a typo
 _FAULTS = {
     "silent": "stop sending this report",
     "freeze": "send this report's last bytes again and again",
@@ -48,9 +51,28 @@ def add_subparser(
         parser.add_argument(
             f"--{name.replace('_', '-')}", action="append", default=[], metavar="MESSAGE", help=text
         )
+    parser.add_argument(
+        "--enable-timeout",
+        type=_positive_ms,
+        default=ENABLE_TIMEOUT_NS / NS_PER_MS,
+        metavar="MS",
+        help="drop out of by-wire when no command has asked to engage for MS milliseconds"
+        " (default: %(default)g)",
+    )
     parser.add_argument("--stuck-gear", action="store_true", help="ignore gear requests")
     parser.add_argument("--driver-override", action="store_true", help="the driver holds control")
     parser.set_defaults(func=_run)
+
+
+def _positive_ms(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value <= _MAX_TIMEOUT_MS:
+        msg = f"{text!r} is not a time in (0, {_MAX_TIMEOUT_MS:g}] milliseconds"
+        raise argparse.ArgumentTypeError(msg)
+    return value
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -69,7 +91,9 @@ def _run(args: argparse.Namespace) -> int:
                 )
                 raise ConfigError(msg)
             getattr(faults, name.replace("freeze", "frozen")).add(message)
-    ecu = SimEcu(platform.mapping, faults=faults)
+    ecu = SimEcu(
+        platform.mapping, faults=faults, enable_timeout_ns=round(args.enable_timeout * NS_PER_MS)
+    )
     ecu.model.stuck_gear = args.stuck_gear
     ecu.model.driver_override = args.driver_override
     settings = bus_settings(args, config_bus(config))

@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
+import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable
@@ -466,9 +467,30 @@ class Gateway:
         if frame.is_error_frame:
             self.guard.error_frame(frame, now_ns)
             return
+        engaged = self.platform.engaged
         if self.platform.update(frame, now_ns) is PlatformStatus.FOREIGN:
             self.guard.foreign_frame(frame, now_ns)
+        if engaged and not self.platform.engaged:
+            self._dropped_out()
         self.reporter.take_reports()
+
+    def _dropped_out(self) -> None:
+        """The vehicle reported itself out of by-wire, unasked: the gateway lost control of it.
+
+        The driver took over, the kit faulted, or it judged the gateway's commands late. Nothing
+        sent now moves the vehicle; the stack's next engage asks again.
+        """
+        self.counts["dbw_dropped_out"] += 1
+        self.supervisor.require_engage()
+        speed = self.sm.odometry.velocity_mps
+        self.log.error(
+            "dbw_dropped_out",
+            velocity_mps=round(speed, 2) if math.isfinite(speed) else None,
+            phase=str(self.supervisor.phase),
+            faults=list(self.platform.vehicle_faults()),
+            action="none possible: the vehicle is not by wire; control returns after an engage",
+        )
+        self.publish_status()
 
     def _recovered(self, event: str) -> None:
         """The bus is back: the vehicle may have dropped out of by-wire, so disengage."""

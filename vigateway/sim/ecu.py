@@ -63,8 +63,13 @@ class SimEcu:
         mapping: VehicleMapping,
         model: VehicleModel | None = None,
         faults: Faults | None = None,
+        enable_timeout_ns: int = ENABLE_TIMEOUT_NS,
     ) -> None:
+        if enable_timeout_ns <= 0:
+            msg = f"enable_timeout_ns must be > 0, got {enable_timeout_ns}"
+            raise ValueError(msg)
         self.mapping = mapping
+        self.enable_timeout_ns = enable_timeout_ns
         self.model = model or VehicleModel(VehicleParams(wheelbase_m=mapping.platform.wheelbase_m))
         self.faults = faults or Faults()
         self.counts: Counter[str] = Counter()
@@ -109,7 +114,7 @@ class SimEcu:
         return True
 
     def _refresh_engagement(self, now_ns: int) -> None:
-        recent = [on for on, t in self._enables.values() if now_ns - t <= ENABLE_TIMEOUT_NS]
+        recent = [on for on, t in self._enables.values() if now_ns - t <= self.enable_timeout_ns]
         self.model.engage_requested = bool(recent) and all(recent)
 
     def _apply(self, decoded: DecodedFrame) -> None:
