@@ -73,6 +73,7 @@ LAYERS: dict[str, int] = {
     "sim": 7,
     "replay": 7,
     "link": 7,
+    "ros2": 7,
     # vehicles: the interface, the registry, DBC + mapping platforms
     "platforms": 6,
     # configuration (it holds the safety core's settings)

@@ -188,6 +188,60 @@ class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """Signed datagrams stamped further than this from the gateway's clock are refused."""
 
 
+_ROS_NAME = r"^/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$"
+_RosName = Annotated[str, msgspec.Meta(pattern=_ROS_NAME, max_length=200)]
+
+
+class Ros2Topics(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[ros2.topics]``: the ROS 2 names (Autoware's by default); relative to the namespace."""
+
+    control_cmd: _RosName = "/control/command/control_cmd"
+    gear_cmd: _RosName = "/control/command/gear_cmd"
+    turn_indicators_cmd: _RosName = "/control/command/turn_indicators_cmd"
+    hazard_lights_cmd: _RosName = "/control/command/hazard_lights_cmd"
+    emergency_cmd: _RosName = "/control/command/emergency_cmd"
+    engage: _RosName = "/vehicle/engage"
+    control_mode_request: _RosName = "/control/control_mode_request"
+    """The service."""
+    velocity_status: _RosName = "/vehicle/status/velocity_status"
+    steering_status: _RosName = "/vehicle/status/steering_status"
+    gear_status: _RosName = "/vehicle/status/gear_status"
+    control_mode: _RosName = "/vehicle/status/control_mode"
+    turn_indicators_status: _RosName = "/vehicle/status/turn_indicators_status"
+    hazard_lights_status: _RosName = "/vehicle/status/hazard_lights_status"
+    odometry: _RosName = "/vehicle/odometry"
+    """The "auto" generation's ``VehicleOdometry``."""
+    state_report: _RosName = "/vehicle/state_report"
+    """The "auto" generation's ``VehicleStateReport``."""
+    gateway_status: _RosName = "/vehicle/vigateway/status"
+    """The gateway's status as JSON (``std_msgs/String``), as the UDP link sends it."""
+    safety_report: _RosName = "/vehicle/vigateway/safety_report"
+    """Each safety report as JSON (``std_msgs/String``): why a command was clamped."""
+
+
+class Ros2Section(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[ros2]``: Autoware's vehicle-interface topics over DDS (the ``ros2`` extra)."""
+
+    enabled: bool = False
+    domain_id: Annotated[int, _range(0, 232)] = 0
+    """``ROS_DOMAIN_ID`` of the stack."""
+    namespace: Annotated[str, msgspec.Meta(pattern=r"^(/[A-Za-z][A-Za-z0-9_]*)*$")] = ""
+    """Put before every topic and service name (``/vehicle1``)."""
+    generation: Literal["universe", "auto"] = "universe"
+    """``universe``: autoware_msgs 1.1-1.12; ``auto``: autoware_auto_msgs."""
+    interface: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_.:-]{1,64}$")] = "lo"
+    """The network interface DDS binds to; another than loopback must be named."""
+    multicast: bool = False
+    """Multicast discovery; off, the participants find each other through ``peers``."""
+    peers: list[Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_.:-]{1,255}$")]] = msgspec.field(
+        default_factory=lambda: ["127.0.0.1"]
+    )
+    """Addresses (or host names) of the stack's hosts for unicast discovery."""
+    max_rate_hz: Annotated[float, _range(1, 10_000)] = 500
+    """Intake passes per second at most; samples that arrive faster are superseded (counted)."""
+    topics: Ros2Topics = msgspec.field(default_factory=Ros2Topics)
+
+
 class SimSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """``[sim]``: run the simulated vehicle in the same process, on the same bus."""
 
@@ -201,6 +255,7 @@ class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     watchdog: WatchdogSection = msgspec.field(default_factory=WatchdogSection)
     link: LinkSection = msgspec.field(default_factory=LinkSection)
     sim: SimSection = msgspec.field(default_factory=SimSection)
+    ros2: Ros2Section = msgspec.field(default_factory=Ros2Section)
     safety: SafetySection = msgspec.field(default_factory=SafetySection)  # type: ignore[valid-type]
 
 
@@ -235,6 +290,7 @@ class Config:
     watchdog: WatchdogSection = field(default_factory=WatchdogSection)
     link: LinkSection = field(default_factory=LinkSection)
     sim: SimSection = field(default_factory=SimSection)
+    ros2: Ros2Section = field(default_factory=Ros2Section)
     path: Path | None = None
 
     @property
@@ -307,6 +363,7 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
         watchdog=raw.watchdog,
         link=link,
         sim=raw.sim,
+        ros2=_check_ros2(raw.ros2, path),
         path=Path(path) if base is not None else None,
     )
 
@@ -321,6 +378,17 @@ def _check_link(link: LinkSection, path: str) -> None:
     if not loopback and link.key_file is None:
         msg = f"{host!r} is reachable from other hosts: set link.key_file, or bind 127.0.0.1"
         raise ConfigError(msg, path=path, key="link.udp_host")
+
+
+def _check_ros2(ros2: Ros2Section, path: str) -> Ros2Section:
+    """DDS has no authentication here: it reaches other hosts only on an interface named for it."""
+    if ros2.interface.lower() in ("any", "auto", "all", "0.0.0.0", "::"):  # noqa: S104
+        msg = f"{ros2.interface!r} is not one interface: name it (lo, eth0) or leave the default lo"
+        raise ConfigError(msg, path=path, key="ros2.interface")
+    if not ros2.multicast and not ros2.peers:
+        msg = "with multicast off, DDS finds the stack only through peers: list one"
+        raise ConfigError(msg, path=path, key="ros2.peers")
+    return ros2
 
 
 def _check_watchdog(raw: _File, machine: StateMachineConfig, path: str) -> None:

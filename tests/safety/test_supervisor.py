@@ -264,3 +264,17 @@ def test_a_vehicle_fault_is_critical(sup: Supervisor) -> None:
     assert tick(sup, 10, vehicle_fault=True) is Phase.STOPPING
     assert sup.reason is StopReason.VEHICLE_FAULT
     assert StopReason.VEHICLE_FAULT in sup.critical
+
+
+def test_an_emergency_request_stops_and_holds_while_it_lasts(sup: Supervisor) -> None:
+    sup.command(T0)
+    assert tick(sup, 10, emergency=True) is Phase.STOPPING
+    assert sup.reason is StopReason.EMERGENCY
+    assert StopReason.EMERGENCY in sup.critical
+    sup.engage()
+    last = fresh(sup, 20, 10)
+    # Fresh commands and an engage do not lift it while the stack still asks.
+    assert tick(sup, last, STILL, emergency=True) in (Phase.STOPPING, Phase.HOLDING)
+    assert sup.reason is StopReason.EMERGENCY
+    last = fresh(sup, last + 20, 3)
+    assert tick(sup, last, STILL) is Phase.ACTIVE  # asked no more: the resume rule

@@ -28,6 +28,7 @@ REASONS = {
     StopReason.BUS_ERROR: "the bus fails",
     StopReason.FOREIGN_SENDER: "another node sends our command ids",
     StopReason.VEHICLE_FAULT: "a vehicle fault or a driver override",
+    StopReason.EMERGENCY: "the stack asked for an emergency stop",
     StopReason.VIOLATION: "a safety violation",
     StopReason.SHUTDOWN: "the gateway is shutting down",
     StopReason.GATEWAY_ERROR: "a task of the gateway failed",

@@ -27,6 +27,7 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import can
 import structlog
@@ -62,6 +63,9 @@ from vigateway.safety.intake import (
     Rejected,
 )
 from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
+
+if TYPE_CHECKING:
+    from vigateway.ros2.link import Ros2Link
 
 _COUNTED = frozenset({RejectCode.OLD_DATA, RejectCode.OUT_OF_ORDER, RejectCode.FUTURE_STAMP})
 
@@ -163,6 +167,19 @@ class Gateway:
         """How the vehicle was handed back at the end (for the command line), once it was."""
         self._expiry: asyncio.TimerHandle | None = None
         self._pending_arrival_ns: int | None = None
+        self.ros2: Ros2Link | None = None
+        if config.ros2.enabled:
+            from vigateway.ros2.link import Ros2Link  # noqa: PLC0415 (the optional extra)
+
+            self.ros2 = Ros2Link(
+                config.ros2,
+                admit=self.admit,
+                set_emergency=self._emergency,
+                clock=clock,
+                realtime_stamps=config.node.stamp_clock == "realtime",
+                counts=self.counts,
+            )
+            self.reporter.sinks.append(self.ros2.publish_report)
 
     # --- what the other rooms hold --------------------------------------------------------------
 
@@ -218,6 +235,8 @@ class Gateway:
         """
         try:
             await self.link.start()
+            if self.ros2 is not None:
+                self.ros2.start(asyncio.get_running_loop())
             self.listening.set()
             host, port = self.link.udp_address or ("", 0)
             self.log.info("link_listening", udp=f"{host}:{port}", unix=self.config.link.unix_path)
@@ -231,6 +250,8 @@ class Gateway:
                     tg.create_task(self._safety(), name="safety")
                     tg.create_task(self._can(), name="can")
                     tg.create_task(self._watchdog(shutdown), name="watchdog")
+                    if self.ros2 is not None:
+                        tg.create_task(self._ros2(self.ros2), name="ros2")
             except BaseException as err:
                 await self._last_resort(err)
                 raise
@@ -239,7 +260,27 @@ class Gateway:
             if self._expiry is not None:
                 self._expiry.cancel()
             self.link.close()
+            if self.ros2 is not None:
+                self.ros2.close()
             self.notify.close()
+
+    async def _ros2(self, link: Ros2Link) -> None:
+        """The ROS 2 link until the gateway is done (it ends with the other tasks)."""
+        running = asyncio.create_task(link.run())
+        try:
+            await self._done.wait()
+        finally:
+            running.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await running
+
+    def _emergency(self, on: bool) -> None:
+        """The stack's emergency request: the watchdog stops the car while it lasts."""
+        if on != self.watchdog.emergency:
+            self.watchdog.emergency = on
+            self.counts["emergency_requests" if on else "emergency_cleared"] += 1
+            level = self.log.warning if on else self.log.info
+            level("emergency_request", on=on)
 
     async def _listen_first(self) -> None:
         """Hear the bus before sending: another gateway may already drive this vehicle."""
@@ -353,25 +394,31 @@ class Gateway:
 
     def handle(self, item: Received) -> None:
         """Act on one message from the link: the intake admits it or says why not."""
+        result = self.admit(_model(item.message), item.arrived_ns)
+        if result is not None:
+            self.reject(item, str(result.code), result.reason)
+
+    def admit(self, message: Message, arrived_ns: int) -> Rejected | None:
+        """Pass one command of any link through the intake and act on it; why not, if refused."""
         offset = None
         if self.config.node.stamp_clock == "realtime":
             offset = time.time_ns() - time.monotonic_ns()  # of this moment: a clock step moves it
-        result = self.intake.accept(_model(item.message), item.arrived_ns, clock_offset_ns=offset)
+        result = self.intake.accept(message, arrived_ns, clock_offset_ns=offset)
         self.reporter.findings(self.intake.findings)
         if isinstance(result, Rejected):
-            self._rejected(item, result)
-            return
+            self._rejected(result)
+            return result
         if result.unstamped:
             self.counts["unstamped"] += 1
         if result.mode is not None:
             self._mode_change(result.mode)
         elif result.fresh:
-            self._fresh(item.arrived_ns)
+            self._fresh(arrived_ns)
+        return None
 
-    def _rejected(self, item: Received, result: Rejected) -> None:
+    def _rejected(self, result: Rejected) -> None:
         if result.code in _COUNTED:
             self.counts[str(result.code)] += 1
-        self.reject(item, str(result.code), result.reason)
         if result.code is RejectCode.SAFETY_VIOLATION:
             self.counts["violations"] += 1
             if self.config.node.on_violation_action == "stop":

@@ -67,6 +67,14 @@ class Reporter:
         self.latencies_ns: deque[int] = deque(maxlen=FIGURES)
         """Command arrival -> its first frame sent, the latest ones."""
         self._taken = _Taken()
+        self.sinks: list[Callable[[dict[str, object]], None]] = []
+        """Other links that take every report (the ROS 2 link)."""
+
+    def publish(self, obj: dict[str, object]) -> None:
+        """One report to the link's subscribers and to every other link."""
+        self.link.publish(obj)
+        for sink in self.sinks:
+            sink(obj)
 
     def take_reports(self) -> None:
         """Take the platform's new reports: to the safety state machine and the subscribers."""
@@ -76,17 +84,17 @@ class Reporter:
             taken.odometry_ns = odometry.received_ns
             self.sm.update(odometry.value, None)
             self.findings(self.sm.findings())
-            self.link.publish({"type": "vehicle_odometry", **_builtins(odometry.value)})
+            self.publish({"type": "vehicle_odometry", **_builtins(odometry.value)})
         if state is not None and taken.state_ns != state.received_ns:
             taken.state_ns = state.received_ns
             self.sm.update(None, state.value)
             self.findings(self.sm.findings())
-            self.link.publish({"type": "vehicle_state_report", **_builtins(state.value)})
+            self.publish({"type": "vehicle_state_report", **_builtins(state.value)})
         if extras is not None and taken.extras_ns != extras.received_ns:
             taken.extras_ns = extras.received_ns
             if extras.received_ns - taken.extras_published_ns >= _EXTRAS_EVERY_NS:
                 taken.extras_published_ns = extras.received_ns
-                self.link.publish(
+                self.publish(
                     {
                         "type": "platform_report",
                         "received_ns": extras.received_ns,
@@ -98,7 +106,7 @@ class Reporter:
         """Publish the safety state machine's findings (and count them)."""
         for f in findings:
             self.counts[f"report_{f.report}"] += 1
-            self.link.publish(
+            self.publish(
                 {
                     "type": "safety_report",
                     "report": str(f.report),
@@ -142,7 +150,7 @@ class Reporter:
 
     def publish_status(self) -> None:
         """Send the status to every subscriber."""
-        self.link.publish(self.status())
+        self.publish(self.status())
 
     def summary(self, interval_ns: int) -> None:
         """The periodic summary line in the journal."""

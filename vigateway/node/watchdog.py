@@ -53,6 +53,8 @@ class Watchdog:
         """The phase acted on (the supervisor's, as of the last tick)."""
         self._ready = False
         self._pinged_ns: int | None = None
+        self.emergency = False
+        """The stack asks for an emergency stop (set by the link it came over)."""
 
     def tick(self, now_ns: int) -> Phase:
         """The state of things to the supervisor; the phase to act on."""
@@ -66,6 +68,7 @@ class Watchdog:
             bus_ok=self.guard.ok(now_ns),
             foreign_sender=self.guard.foreign(now_ns),
             vehicle_fault=bool(platform.vehicle_faults()),
+            emergency=self.emergency,
         )
         if phase is not self.phase:
             level = self.log.warning if phase in (Phase.STOPPING, Phase.HOLDING) else self.log.info

@@ -11,15 +11,17 @@ a pair it does not hold is refused: :class:`~vigateway.safety.transitions.Illega
 What fires them is the condition-triggered part, code beside the table in :meth:`Supervisor.tick`:
 no command for ``command_timeout_ms`` while ACTIVE (stop, ``stale_commands``); the vehicle's
 reports stale, the bus failing, another node sending our command ids, the vehicle reporting a
-fault or a driver override (stop, critical, every tick while it lasts); :meth:`Supervisor.stop`
+fault or a driver override (stop, critical, every tick while it lasts), the stack asking for an
+emergency stop (stop, every tick while it asks); :meth:`Supervisor.stop`
 (shutdown, a violation, a failed task).
 
 Resume rule: the condition that caused the stop is gone (a critical one: reports fresh again, the
-bus sending again, no foreign sender), the stack has sent ``resume_cycles`` commands in a row
-with no gap longer than ``command_timeout_ms``, and, when ``resume_requires_engage`` (the
-default), the stack has asked to engage (mode AUTONOMOUS) after the stop began. After
-:meth:`Supervisor.require_engage` (the bus was reopened or recovered from bus-off: the vehicle
-was disengaged) the engage is required whatever the setting. A shutdown stop never resumes.
+bus sending again, no foreign sender; no emergency request), the stack has sent
+``resume_cycles`` commands in a row with no gap longer than ``command_timeout_ms``, and, when
+``resume_requires_engage`` (the default), the stack has asked to engage (mode AUTONOMOUS)
+after the stop began. After :meth:`Supervisor.require_engage` (the bus was reopened or
+recovered from bus-off, the vehicle dropped out: it was disengaged) the engage is required
+whatever the setting. A shutdown stop never resumes.
 
 Vehicle reports are not stale before the first of them arrived, until ``startup_timeout_ms``
 after the start. Pure: time comes in as ``now_ns``; the stop itself is
@@ -97,6 +99,8 @@ class StopReason(StrEnum):
     VEHICLE_FAULT = "vehicle_fault"
     """The vehicle reports a fault of its DBW system, or a driver taking over (the platform
     has disengaged it)."""
+    EMERGENCY = "emergency_request"
+    """The stack asked for an emergency stop; the car stays stopped while it asks."""
     VIOLATION = "safety_violation"
     SHUTDOWN = "shutdown"
     GATEWAY_ERROR = "gateway_error"
@@ -195,7 +199,7 @@ class Supervisor:
 
     @property
     def critical(self) -> frozenset[StopReason]:
-        """The critical conditions present now (stale reports, a failing bus)."""
+        """The conditions present now (stale reports, a failing bus, an emergency request)."""
         return frozenset(self._conditions)
 
     def command(self, now_ns: int) -> None:
@@ -243,6 +247,7 @@ class Supervisor:
         bus_ok: bool,
         foreign_sender: bool = False,
         vehicle_fault: bool = False,
+        emergency: bool = False,
     ) -> Phase:
         """Take the state of things at ``now_ns``; return the phase to act on."""
         self._reports_seen = self._reports_seen or reports_seen
@@ -256,6 +261,8 @@ class Supervisor:
             self._conditions.add(StopReason.FOREIGN_SENDER)
         if vehicle_fault:
             self._conditions.add(StopReason.VEHICLE_FAULT)
+        if emergency:
+            self._conditions.add(StopReason.EMERGENCY)
         for condition in sorted(self._conditions):
             self.stop(condition, now_ns, motion)
         if self._phase is Phase.ACTIVE:

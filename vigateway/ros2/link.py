@@ -1,0 +1,356 @@
+"""The ROS 2 link: Autoware's vehicle-interface topics and service over Cyclone DDS.
+
+The gateway joins the ROS 2 graph as ``rmw_cyclonedds`` would: topics ``rt/<name>``, the
+service as the topics ``rq/<name>Request`` and ``rr/<name>Reply`` with the request header
+first, readers reliable, volatile and keeping the last few samples (they match publishers that
+are volatile or transient local), writers reliable, the status reports transient local.
+
+Every sample goes through the gateway's intake exactly as a UDP datagram does
+(:meth:`Gateway.admit`): the same checks, the same safety reports, the same watchdog. What the
+intake refuses, and what has no vigateway meaning (an unknown gear code, NaN), is counted
+(``ros2_refused_<code>``) and published on the gateway's safety-report topic, never acted on.
+DDS wakes the link from its own thread; the link takes the samples in the loop's thread, at
+most ``max_rate_hz`` times a second: samples that arrived meanwhile are superseded by the newest
+(counted, ``ros2_superseded``), as Autoware means ("only the latest command is valid").
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import fields
+from typing import Any
+
+import msgspec
+import structlog
+from cyclonedds.core import DDSException, Listener
+from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.pub import DataWriter
+from cyclonedds.qos import Policy, Qos
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+from vigateway.config import Ros2Section
+from vigateway.errors import ConfigError
+from vigateway.messages import (
+    Blinker,
+    Mode,
+    ModeChangeRequest,
+    VehicleOdometry,
+    VehicleStateCommand,
+    VehicleStateReport,
+)
+from vigateway.ros2 import convert
+from vigateway.ros2.msgs import types_of
+from vigateway.safety.intake import Message, Rejected
+
+_DEPTH = 16
+"""Samples a reader keeps between two takes; older ones are overwritten (superseded)."""
+_RELIABLE = Policy.Reliability.Reliable(duration(seconds=1))
+READER_QOS = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(_DEPTH))
+STATUS_QOS = Qos(_RELIABLE, Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
+STREAM_QOS = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(1))
+SERVICE_QOS = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepAll)
+
+
+def cyclone_config(settings: Ros2Section) -> str:
+    """Cyclone DDS's XML for the section: one interface, multicast as set, the peers."""
+    peers = "".join(f'<Peer address="{p}"/>' for p in settings.peers)  # patterns: no markup
+    multicast = "true" if settings.multicast else "false"
+    return (
+        '<CycloneDDS><Domain id="any"><General><Interfaces>'
+        f'<NetworkInterface name="{settings.interface}"/></Interfaces>'
+        f"<AllowMulticast>{multicast}</AllowMulticast></General>"
+        "<Discovery><ParticipantIndex>auto</ParticipantIndex>"
+        "<MaxAutoParticipantIndex>100</MaxAutoParticipantIndex>"
+        f"<Peers>{peers}</Peers></Discovery></Domain></CycloneDDS>"
+    )
+
+
+class Ros2Link:
+    """Autoware's topics for one gateway. ``start()``, then ``await run()``; ``close()``."""
+
+    def __init__(  # noqa: PLR0913 (the gateway's parts it uses, by keyword)
+        self,
+        settings: Ros2Section,
+        *,
+        admit: Callable[[Message, int], Rejected | None],
+        set_emergency: Callable[[bool], None],
+        clock: Callable[[], int],
+        realtime_stamps: bool,
+        counts: Counter[str],
+    ) -> None:
+        self.settings = settings
+        self.types = types_of(settings.generation)
+        self._admit = admit
+        self._set_emergency = set_emergency
+        self.clock = clock
+        self._realtime = realtime_stamps
+        self.counts = counts
+        self.log = structlog.get_logger("vigateway")
+        self._min_gap_ns = round(1e9 / settings.max_rate_hz)
+        self._last_take_ns: int | None = None
+        self._wake_pending = False
+        self._timer: asyncio.TimerHandle | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._turn = 0
+        self._hazard = 0
+        self._participant: DomainParticipant | None = None
+        self._readers: list[tuple[DataReader[Any], Callable[[Any, int], None]]] = []
+        self._writers: dict[str, DataWriter[Any]] = {}
+        self._service_reader: DataReader[Any] | None = None
+
+    # --- names -----------------------------------------------------------------------------------
+
+    def name(self, key: str) -> str:
+        """The full ROS name of a topic (``ros2.namespace`` + ``ros2.topics.<key>``)."""
+        topic = getattr(self.settings.topics, key).lstrip("/")
+        return f"{self.settings.namespace}/{topic}"
+
+    # --- start and stop -----------------------------------------------------------------------
+
+    def start(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Join the domain and create every reader, writer and the service."""
+        self._loop = loop
+        s, ty = self.settings, self.types
+        try:
+            self._domain = Domain(s.domain_id, cyclone_config(s))
+            dp = DomainParticipant(s.domain_id)
+        except DDSException as err:
+            msg = f"cannot join DDS domain {s.domain_id} on {s.interface}: {err}"
+            raise ConfigError(msg, key="ros2.interface") from err
+        self._participant = dp
+        listener = Listener(on_data_available=lambda _reader: self._wake())  # type: ignore[no-untyped-call]
+        inputs: list[tuple[str, type, Callable[[Any, int], None]]] = [
+            ("control_cmd", ty.Control, self._on_control),
+            ("gear_cmd", ty.GearCommand, self._on_gear),
+            ("turn_indicators_cmd", ty.TurnIndicatorsCommand, self._on_turn),
+            ("hazard_lights_cmd", ty.HazardLightsCommand, self._on_hazard),
+            ("emergency_cmd", ty.VehicleEmergencyStamped, self._on_emergency),
+            ("engage", ty.Engage, self._on_engage),
+        ]
+        for key, kind, handler in inputs:
+            topic: Topic[Any] = Topic(dp, f"rt{self.name(key)}", kind)
+            self._readers.append((DataReader(dp, topic, READER_QOS, listener), handler))
+        outputs: list[tuple[str, type, Qos]] = [
+            ("velocity_status", ty.VelocityReport, STREAM_QOS),
+            ("steering_status", ty.SteeringReport, STREAM_QOS),
+            ("gear_status", ty.GearReport, STATUS_QOS),
+            ("control_mode", ty.ControlModeReport, STATUS_QOS),
+            ("turn_indicators_status", ty.TurnIndicatorsReport, STATUS_QOS),
+            ("hazard_lights_status", ty.HazardLightsReport, STATUS_QOS),
+            ("gateway_status", ty.String, STATUS_QOS),
+            ("safety_report", ty.String, STREAM_QOS),
+        ]
+        if s.generation == "auto":
+            outputs += [
+                ("odometry", ty.VehicleOdometry, STREAM_QOS),
+                ("state_report", ty.VehicleStateReport, STREAM_QOS),
+            ]
+        for key, kind, qos in outputs:
+            self._writers[kind.__name__ if key not in _STRINGS else key] = DataWriter(
+                dp, Topic(dp, f"rt{self.name(key)}", kind), qos
+            )
+        # The service as rmw_cyclonedds makes one; the id in the user data pairs our reader
+        # and writer for the clients' "is the service there" check.
+        service = self.name("control_mode_request")
+        ident = f"serviceid={os.getpid():x}.{id(self):x};".encode()
+        tagged = Qos(*SERVICE_QOS, Policy.Userdata(ident))
+        self._service_reader = DataReader(
+            dp, Topic(dp, f"rq{service}Request", ty.ControlModeCommandRequest), tagged, listener
+        )
+        self._writers["reply"] = DataWriter(
+            dp, Topic(dp, f"rr{service}Reply", ty.ControlModeCommandResponse), tagged
+        )
+        self.log.info(
+            "ros2_listening",
+            domain_id=s.domain_id,
+            interface=s.interface,
+            generation=s.generation,
+            namespace=s.namespace or "/",
+        )
+        if s.interface != "lo":
+            self.log.warning(
+                "ros2_reachable",
+                interface=s.interface,
+                action="DDS carries no authentication: a trusted network only",
+            )
+
+    def close(self) -> None:
+        """Leave the domain (every entity goes with the participant)."""
+        if self._timer is not None:
+            self._timer.cancel()
+        self._readers.clear()
+        self._writers.clear()
+        self._service_reader = None
+        if self._participant is not None:
+            participant, self._participant = self._participant, None
+            participant._delete()
+
+    async def run(self) -> None:
+        """Take what arrived until cancelled (the work happens in :meth:`take`)."""
+        self.take()  # what arrived before the loop ran
+        await asyncio.Event().wait()
+
+    # --- intake ----------------------------------------------------------------------------------
+
+    def _wake(self) -> None:
+        """DDS has data (in DDS's thread): one take is scheduled, however many samples came."""
+        if self._wake_pending or self._loop is None:
+            return
+        self._wake_pending = True
+        try:
+            self._loop.call_soon_threadsafe(self._due)
+        except RuntimeError:  # the loop is closed: the gateway has ended
+            self._wake_pending = False
+
+    def _due(self) -> None:
+        now_ns = self.clock()
+        last = self._last_take_ns
+        if last is not None and now_ns - last < self._min_gap_ns:
+            if self._timer is None:
+                assert self._loop is not None  # noqa: S101 (set by start)
+                delay = (self._min_gap_ns - (now_ns - last)) / 1e9
+                self._timer = self._loop.call_later(delay, self.take)
+            return
+        self.take()
+
+    def take(self) -> None:
+        """Take every reader's samples; act on the newest of each topic, answer each request."""
+        self._timer = None
+        self._wake_pending = False
+        self._last_take_ns = self.clock()
+        for reader, handler in self._readers:
+            samples = self._take(reader)
+            if not samples:
+                continue
+            self.counts["ros2_samples"] += len(samples)
+            self.counts["ros2_superseded"] += len(samples) - 1
+            try:
+                handler(samples[-1], self.clock())
+            except convert.RefusedError as err:
+                self._refused(err.code, err.reason)
+        if self._service_reader is not None:
+            requests = self._take(self._service_reader)
+            self.counts["ros2_samples"] += len(requests)
+            for request in requests:
+                self._on_mode_request(request)
+
+    def _take(self, reader: DataReader[Any]) -> list[Any]:
+        try:
+            return list(reader.take(_DEPTH))
+        except Exception:
+            self.counts["ros2_malformed"] += 1
+            return []
+
+    def _refused(self, code: str, reason: str) -> None:
+        self.counts[f"ros2_refused_{code}"] += 1
+        self.publish_report(
+            {"type": "safety_report", "report": "refused", "code": code, "reason": reason}
+        )
+
+    def _pass(self, message: Message, arrived_ns: int) -> bool:
+        rejected = self._admit(message, arrived_ns)
+        if rejected is None:
+            return True
+        self._refused(str(rejected.code), rejected.reason)
+        return False
+
+    def _on_control(self, msg: Any, arrived_ns: int) -> None:
+        self._pass(convert.control(msg), arrived_ns)
+
+    def _on_gear(self, msg: Any, arrived_ns: int) -> None:
+        self._pass(convert.gear_command(msg), arrived_ns)
+
+    def _on_turn(self, msg: Any, arrived_ns: int) -> None:
+        self._blinker(int(msg.command), self._hazard, convert.stamp_ns(msg.stamp), arrived_ns)
+
+    def _on_hazard(self, msg: Any, arrived_ns: int) -> None:
+        self._blinker(self._turn, int(msg.command), convert.stamp_ns(msg.stamp), arrived_ns)
+
+    def _blinker(self, turn: int, hazard: int, stamp: int, arrived_ns: int) -> None:
+        chosen = convert.blinker(turn, hazard)  # raises before anything is kept
+        self._turn, self._hazard = turn, hazard
+        if chosen is not Blinker.NO_COMMAND:
+            self._pass(VehicleStateCommand(stamp, blinker=chosen), arrived_ns)
+
+    def _on_emergency(self, msg: Any, _arrived_ns: int) -> None:
+        self._set_emergency(bool(msg.emergency))
+
+    def _on_engage(self, msg: Any, arrived_ns: int) -> None:
+        self._pass(_mode(convert.engage(msg)), arrived_ns)
+
+    def _on_mode_request(self, request: Any) -> None:
+        try:
+            mode = convert.mode_request(request.mode)
+        except convert.RefusedError as err:
+            self._refused(err.code, err.reason)
+            success = False
+        else:
+            success = mode is Mode.NO_COMMAND or self._pass(_mode(mode), self.clock())
+        reply = self.types.ControlModeCommandResponse(request.guid, request.seq, success)
+        self._writers["reply"].write(reply)
+        self.counts["ros2_mode_requests"] += 1
+
+    # --- reports out -----------------------------------------------------------------------------
+
+    def publish_report(self, obj: dict[str, object]) -> None:
+        """One of the gateway's reports (the UDP link's dicts) as Autoware's messages."""
+        kind = obj.get("type")
+        if kind == "vehicle_odometry":
+            odometry = VehicleOdometry(**_fields(VehicleOdometry, obj))
+            stamp = self._stamp(odometry.stamp_ns)
+            ty = self.types
+            self._write(convert.velocity_report(ty, odometry, stamp))
+            self._write(convert.steering_report(ty, odometry, stamp))
+            if self.settings.generation == "auto":
+                self._write(convert.vehicle_odometry(ty, odometry, stamp))
+        elif kind == "vehicle_state_report":
+            report = VehicleStateReport(**_fields(VehicleStateReport, obj))
+            stamp = self._stamp(report.stamp_ns)
+            for sample in convert.state_reports(self.types, report, stamp):
+                self._write(sample)
+            if self.settings.generation == "auto":
+                self._write(convert.vehicle_state_report(self.types, report, stamp))
+        elif kind == "status":
+            self._write_string("gateway_status", obj)
+        elif kind == "safety_report":
+            self._write_string("safety_report", obj)
+
+    def _write(self, sample: Any) -> None:
+        writer = self._writers.get(type(sample).__name__)
+        if writer is not None:
+            writer.write(sample)
+
+    def _write_string(self, key: str, obj: dict[str, object]) -> None:
+        writer = self._writers.get(key)
+        if writer is not None:
+            writer.write(self.types.String(msgspec.json.encode(obj).decode()))
+
+    def _stamp(self, monotonic_ns: int) -> int:
+        if not self._realtime:
+            return monotonic_ns
+        return monotonic_ns + time.time_ns() - time.monotonic_ns()
+
+
+_STRINGS = frozenset({"gateway_status", "safety_report"})
+
+
+def _mode(mode: Mode) -> Message:
+    return ModeChangeRequest(mode)
+
+
+def _fields(cls: type, obj: dict[str, object]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in fields(cls):
+        value = obj.get(f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            value = 0.0 if f.name != "stamp_ns" else 0
+        if value is not None:
+            out[f.name] = value
+    return out
