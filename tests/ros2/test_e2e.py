@@ -1,0 +1,52 @@
+"""End to end: a stand-in Autoware node in another process drives the simulated car over DDS.
+
+The node engages through the control-mode service, sends DRIVE and Control at 30 Hz and reads
+VelocityReport; the car moves, every frame on the bus passes the safety monitor; the node falls
+silent and the watchdog's stop with hazards follows, which HazardLightsReport shows.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cyclonedds", reason="the ros2 extra is not installed")
+
+from vigateway.messages import Blinker
+from vigateway.safety.supervisor import Phase, StopReason
+
+from .rig import config, domain_id, events, gateway, node
+
+pytestmark = pytest.mark.asyncio
+
+
+@pytest.mark.parametrize("generation", ["universe", "auto"])
+async def test_a_ros2_node_engages_drives_and_the_silence_stops_the_car(
+    tmp_path: Path, generation: str
+) -> None:
+    domain = domain_id()
+    async with gateway(config(domain, generation=generation)) as (system, _monitor):
+        proc = await node(
+            tmp_path,
+            "--domain",
+            str(domain),
+            "--generation",
+            generation,
+            "--drive",
+            "4",
+            "--timeout",
+            "60",
+        )
+        got = await events(proc, 90)
+        g = system.gateway
+        kinds = [e["event"] for e in got]
+        assert kinds == ["engaged", "drove", "hazards"], got
+        assert got[0]["success"] is True
+        assert got[1]["top_mps"] > 2.0  # the car moved, as VelocityReport told the node
+        assert g.supervisor.reason is StopReason.STALE_COMMANDS
+        assert g.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)
+        assert system.ecu is not None
+        assert system.ecu.model.blinker == Blinker.HAZARD
+        assert g.counts["ros2_mode_requests"] >= 1
+        assert g.counts["ros2_samples"] > 50
