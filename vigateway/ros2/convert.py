@@ -117,8 +117,12 @@ def control(msg: Any) -> AckermannControlCommand:
 
     A Universe ``Control`` whose ``is_defined_*`` flag is false has that value unset: 0.0, as
     a command that leaves it out of the UDP link. NaN or infinity is refused here: the intake
-    would refuse it too, but Autoware's stack is told which field.
+    would refuse it too, but Autoware's stack is told which field. A zero stamp is refused:
+    Autoware stamps every control command, and an all-zero sample is an unset one.
     """
+    stamp = stamp_ns(msg.stamp)
+    if stamp == 0:
+        raise RefusedError("unstamped", "Control.stamp is zero: an unset message, not a command")
     lat, lon = msg.lateral, msg.longitudinal
     rate = lat.steering_tire_rotation_rate
     if not getattr(lat, "is_defined_steering_tire_rotation_rate", True):
@@ -127,7 +131,7 @@ def control(msg: Any) -> AckermannControlCommand:
     jerk = lon.jerk if getattr(lon, "is_defined_jerk", True) else 0.0
     speed = lon.velocity if hasattr(lon, "velocity") else lon.speed
     return AckermannControlCommand(
-        stamp_ns(msg.stamp),
+        stamp,
         AckermannLateralCommand(
             stamp_ns(lat.stamp),
             _finite("lateral.steering_tire_angle", lat.steering_tire_angle),

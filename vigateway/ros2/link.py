@@ -29,6 +29,7 @@ import msgspec
 import structlog
 from cyclonedds.core import DDSException, Listener
 from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
@@ -94,9 +95,8 @@ class Ros2Link:
         self.counts = counts
         self.log = structlog.get_logger("vigateway")
         self._min_gap_ns = round(1e9 / settings.max_rate_hz)
-        self._last_take_ns: int | None = None
         self._wake_pending = False
-        self._timer: asyncio.TimerHandle | None = None
+        self._wakeup: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._turn = 0
         self._hazard = 0
@@ -117,6 +117,7 @@ class Ros2Link:
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
         """Join the domain and create every reader, writer and the service."""
         self._loop = loop
+        self._wakeup = asyncio.Event()
         s, ty = self.settings, self.types
         try:
             self._domain = Domain(s.domain_id, cyclone_config(s))
@@ -183,8 +184,7 @@ class Ros2Link:
 
     def close(self) -> None:
         """Leave the domain (every entity goes with the participant)."""
-        if self._timer is not None:
-            self._timer.cancel()
+        self._loop = None
         self._readers.clear()
         self._writers.clear()
         self._service_reader = None
@@ -193,38 +193,33 @@ class Ros2Link:
             participant._delete()
 
     async def run(self) -> None:
-        """Take what arrived until cancelled (the work happens in :meth:`take`)."""
-        self.take()  # what arrived before the loop ran
-        await asyncio.Event().wait()
+        """Take what arrives, at most ``max_rate_hz`` times a second, until cancelled.
+
+        The takes run in this task: a failure in one ends the task, and the gateway stops the
+        car as for any failed task.
+        """
+        assert self._wakeup is not None  # noqa: S101 (set by start)
+        while True:
+            self.take()
+            await self._wakeup.wait()
+            self._wakeup.clear()
+            self._wake_pending = False
+            await asyncio.sleep(self._min_gap_ns / 1e9)  # what comes meanwhile waits its turn
 
     # --- intake ----------------------------------------------------------------------------------
 
     def _wake(self) -> None:
-        """DDS has data (in DDS's thread): one take is scheduled, however many samples came."""
-        if self._wake_pending or self._loop is None:
+        """DDS has data (in DDS's thread): one wake-up, however many samples came."""
+        if self._wake_pending or self._loop is None or self._wakeup is None:
             return
         self._wake_pending = True
         try:
-            self._loop.call_soon_threadsafe(self._due)
+            self._loop.call_soon_threadsafe(self._wakeup.set)
         except RuntimeError:  # the loop is closed: the gateway has ended
             self._wake_pending = False
 
-    def _due(self) -> None:
-        now_ns = self.clock()
-        last = self._last_take_ns
-        if last is not None and now_ns - last < self._min_gap_ns:
-            if self._timer is None:
-                assert self._loop is not None  # noqa: S101 (set by start)
-                delay = (self._min_gap_ns - (now_ns - last)) / 1e9
-                self._timer = self._loop.call_later(delay, self.take)
-            return
-        self.take()
-
     def take(self) -> None:
         """Take every reader's samples; act on the newest of each topic, answer each request."""
-        self._timer = None
-        self._wake_pending = False
-        self._last_take_ns = self.clock()
         for reader, handler in self._readers:
             samples = self._take(reader)
             if not samples:
@@ -242,11 +237,13 @@ class Ros2Link:
                 self._on_mode_request(request)
 
     def _take(self, reader: DataReader[Any]) -> list[Any]:
+        """The valid samples a reader holds (a writer that left is an invalid one: skipped)."""
         try:
-            return list(reader.take(_DEPTH))
-        except Exception:
+            samples = reader.take(_DEPTH)
+        except Exception:  # a sample the binding cannot decode: the binding raises plain ones
             self.counts["ros2_malformed"] += 1
             return []
+        return [x for x in samples if not isinstance(x, InvalidSample)]
 
     def _refused(self, code: str, reason: str) -> None:
         self.counts[f"ros2_refused_{code}"] += 1
