@@ -3,8 +3,9 @@
 It does what Autoware does to a vehicle interface: asks ``/control/control_mode_request`` for
 AUTONOMOUS (as an ``rmw_cyclonedds`` client: the request header, the reply matched by it), sends
 ``GearCommand`` DRIVE (transient local, and again at 10 Hz) and ``Control`` at 30 Hz, reads
-``VelocityReport``; then falls silent and waits for ``HazardLightsReport`` ENABLE. It prints one
-JSON line per event. The DDS configuration comes from ``CYCLONEDDS_URI``.
+``VelocityReport`` and the gateway's safety reports; then falls silent (or asks for an emergency
+stop) and waits for ``HazardLightsReport`` ENABLE. It prints one JSON line per event. The DDS
+configuration comes from ``CYCLONEDDS_URI``.
 
     python -m tests.ros2.standin --domain 7 --generation universe --drive 4
 """
@@ -59,12 +60,19 @@ def control(types: dict[str, Any], generation: str, speed: float, accel: float) 
     return types[f"{pkg}/msg/AckermannControlCommand"](stamp=t, lateral=lat, longitudinal=lon)
 
 
-def main() -> int:  # noqa: PLR0915 (one scenario, in order)
+def main() -> int:  # noqa: PLR0912, PLR0915 (one scenario, in order)
     parser = argparse.ArgumentParser()
     parser.add_argument("--domain", type=int, required=True)
     parser.add_argument("--generation", choices=sorted(PACKAGES), default="universe")
     parser.add_argument("--drive", type=float, default=4.0, help="seconds of Control at 30 Hz")
     parser.add_argument("--timeout", type=float, default=30.0)
+    parser.add_argument("--accel", type=float, default=1.5, help="the commanded acceleration")
+    parser.add_argument(
+        "--end",
+        choices=["silence", "emergency"],
+        default="silence",
+        help="fall silent, or keep commanding and ask for an emergency stop",
+    )
     args = parser.parse_args()
     types = dds_types(args.generation)
     control_pkg, vehicle, _ = PACKAGES[args.generation]
@@ -86,6 +94,14 @@ def main() -> int:  # noqa: PLR0915 (one scenario, in order)
     hazard_r = DataReader(
         dp,
         topic("rt/vehicle/status/hazard_lights_status", f"{vehicle}/msg/HazardLightsReport"),
+        VOLATILE,
+    )
+    reports_r = DataReader(
+        dp, topic("rt/vehicle/vigateway/safety_report", "std_msgs/msg/String"), VOLATILE
+    )
+    emergency_w = DataWriter(
+        dp,
+        topic("rt/control/command/emergency_cmd", "tier4_vehicle_msgs/msg/VehicleEmergencyStamped"),
         VOLATILE,
     )
     client = Qos(
@@ -135,23 +151,31 @@ def main() -> int:  # noqa: PLR0915 (one scenario, in order)
     time_type = types["builtin_interfaces/msg/Time"]
     gear_w.write(gear(stamp=stamp(time_type), command=DRIVE))
     top, start, last_gear = 0.0, time.monotonic(), 0.0
+    reports: set[str] = set()
     while time.monotonic() - start < args.drive:
         now = time.monotonic()
         if now - last_gear >= 0.1:
             gear_w.write(gear(stamp=stamp(time_type), command=DRIVE))
             last_gear = now
-        control_w.write(control(types, args.generation, speed=6.0, accel=1.5))
+        control_w.write(control(types, args.generation, speed=6.0, accel=args.accel))
         for report in velocity_r.take(10):
             top = max(top, float(report.longitudinal_velocity))
+        for text in reports_r.take(10):
+            reports.add(json.loads(text.data)["report"])
         time.sleep(1 / 30)
-    say("drove", top_mps=round(top, 3))
-    # Silent now: the vehicle interface must stop the car with the hazards on.
+    say("drove", top_mps=round(top, 3), reports=sorted(reports))
+    # Silent now (or commanding on, with the emergency asked for): the vehicle interface must
+    # stop the car with the hazards on.
+    emergency = types["tier4_vehicle_msgs/msg/VehicleEmergencyStamped"]
     while time.monotonic() < deadline:
+        if args.end == "emergency":
+            control_w.write(control(types, args.generation, speed=6.0, accel=args.accel))
+            emergency_w.write(emergency(stamp=stamp(time_type), emergency=True))
         for report in hazard_r.take(10):
             if report.report == HAZARD_ENABLE:
                 say("hazards")
                 return 0
-        time.sleep(0.02)
+        time.sleep(1 / 30)
     say("error", what="no HazardLightsReport ENABLE")
     return 1
 

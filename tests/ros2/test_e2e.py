@@ -50,3 +50,29 @@ async def test_a_ros2_node_engages_drives_and_the_silence_stops_the_car(
         assert system.ecu.model.blinker == Blinker.HAZARD
         assert g.counts["ros2_mode_requests"] >= 1
         assert g.counts["ros2_samples"] > 50
+
+
+async def test_an_emergency_request_stops_the_car_and_clamps_are_reported(tmp_path: Path) -> None:
+    domain = domain_id()
+    async with gateway(config(domain)) as (system, _monitor):
+        # 5 m/s2 asked: clamped to the limit, and the node is told so on the report topic.
+        proc = await node(
+            tmp_path,
+            "--domain",
+            str(domain),
+            "--drive",
+            "4",
+            "--accel",
+            "5",
+            "--end",
+            "emergency",
+            "--timeout",
+            "60",
+        )
+        got = await events(proc, 90)
+        g = system.gateway
+        assert [e["event"] for e in got] == ["engaged", "drove", "hazards"], got
+        assert "clamp_past_threshold" in got[1]["reports"]
+        assert g.supervisor.reason is StopReason.EMERGENCY
+        assert StopReason.EMERGENCY in g.supervisor.critical
+        assert g.counts["emergency_requests"] == 1
