@@ -34,7 +34,7 @@ import structlog
 
 from vigateway.bus import ManagedBus
 from vigateway.config import Config
-from vigateway.errors import BusError
+from vigateway.errors import BusError, ConfigError
 from vigateway.link import protocol
 from vigateway.link.auth import Verifier, load_key
 from vigateway.link.server import LinkServer, Received
@@ -169,8 +169,15 @@ class Gateway:
         self._pending_arrival_ns: int | None = None
         self.ros2: Ros2Link | None = None
         if config.ros2.enabled:
-            from vigateway.ros2.link import Ros2Link  # noqa: PLC0415 (the optional extra)
-
+            try:
+                from vigateway.ros2.link import Ros2Link  # noqa: PLC0415 (the optional extra)
+            except ImportError as err:
+                msg = (
+                    f"the ROS 2 link needs the ros2 extra ({err.name} is missing): "
+                    "pip install 'vigateway[ros2]'"
+                )
+                where = str(config.path) if config.path else None
+                raise ConfigError(msg, path=where, key="ros2.enabled") from err
             self.ros2 = Ros2Link(
                 config.ros2,
                 admit=self.admit,
