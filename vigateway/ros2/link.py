@@ -199,12 +199,17 @@ class Ros2Link:
         car as for any failed task.
         """
         assert self._wakeup is not None  # noqa: S101 (set by start)
+        last_ns: int | None = None
         while True:
+            if last_ns is not None:
+                wait_ns = last_ns + self._min_gap_ns - self.clock()
+                if wait_ns > 0:  # what comes sooner waits its turn (superseded, if more come)
+                    await asyncio.sleep(wait_ns / 1e9)
+            last_ns = self.clock()
             self.take()
             await self._wakeup.wait()
             self._wakeup.clear()
             self._wake_pending = False
-            await asyncio.sleep(self._min_gap_ns / 1e9)  # what comes meanwhile waits its turn
 
     # --- intake ----------------------------------------------------------------------------------
 
