@@ -15,6 +15,8 @@ from vigateway.config import (
     LinkSection,
     NodeSection,
     PlatformSection,
+    Ros2Section,
+    Ros2Topics,
     SimSection,
     WatchdogSection,
     load_config,
@@ -28,8 +30,10 @@ EXAMPLE = Path(__file__).parent.parent / "configs" / "example.toml"
 
 def _documented(section: str) -> set[str]:
     """Keys of a section, set or shown commented out (``# key = value``)."""
-    text = EXAMPLE.read_text().split(f"[{section}]", 1)[1].split("\n[", 1)[0]
-    return set(re.findall(r"^#? ?([a-z0-9_]+) = ", text, re.MULTILINE))
+    whole = EXAMPLE.read_text()
+    text = whole.split(f"[{section}]", 1)[1].split("\n[", 1)[0]
+    tables = re.findall(rf"^\[{re.escape(section)}\.([a-z0-9_]+)\]$", whole, re.MULTILINE)
+    return set(re.findall(r"^#? ?([a-z0-9_]+) = ", text, re.MULTILINE)) | set(tables)
 
 
 @pytest.mark.parametrize(
@@ -41,6 +45,8 @@ def _documented(section: str) -> set[str]:
         ("watchdog", WatchdogSection),
         ("link", LinkSection),
         ("sim", SimSection),
+        ("ros2", Ros2Section),
+        ("ros2.topics", Ros2Topics),
     ],
 )
 def test_example_documents_every_key(section: str, struct: type) -> None:
@@ -60,6 +66,7 @@ def test_example_lists_every_key_with_its_default() -> None:
     assert config.watchdog == WatchdogSection()
     assert config.link == LinkSection()
     assert config.sim == SimSection()
+    assert config.ros2 == Ros2Section()
 
 
 def test_empty_file_is_all_defaults() -> None:
