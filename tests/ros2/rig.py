@@ -86,6 +86,9 @@ async def gateway(cfg: Config) -> AsyncIterator[tuple[System, SafetyMonitor]]:
     finally:
         monitor.close()
     monitor.assert_clean()
+    # The gateway ended as it should: its orderly stop and the link's close raised nothing.
+    assert system.task.done()
+    assert system.task.exception() is None, repr(system.task.exception())
 
 
 async def node(tmp: Path, *args: str) -> asyncio.subprocess.Process:

@@ -27,7 +27,7 @@ from typing import Any
 
 import msgspec
 import structlog
-from cyclonedds.core import DDSException, Listener
+from cyclonedds.core import DDSException, Entity, Listener
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
@@ -183,14 +183,17 @@ class Ros2Link:
             )
 
     def close(self) -> None:
-        """Leave the domain (every entity goes with the participant)."""
+        """Leave the domain: every reader, writer and the participant deleted now."""
         self._loop = None
+        entities: list[Any] = [reader for reader, _ in self._readers]
+        entities += [*self._writers.values(), self._service_reader, self._participant]
+        entities.append(getattr(self, "_domain", None))
         self._readers.clear()
         self._writers.clear()
-        self._service_reader = None
-        if self._participant is not None:
-            participant, self._participant = self._participant, None
-            participant._delete()
+        self._service_reader = self._participant = None
+        for entity in entities:
+            if entity is not None:
+                _delete(entity)
 
     async def run(self) -> None:
         """Take what arrives, at most ``max_rate_hz`` times a second, until cancelled.
@@ -341,6 +344,13 @@ class Ros2Link:
 
 
 _STRINGS = frozenset({"gateway_status", "safety_report"})
+
+
+def _delete(entity: Any) -> None:
+    """Delete one DDS entity now, as the binding's finalizer does (it offers no close)."""
+    ref = entity._ref  # the binding's handle, and its registry of live entities
+    if Entity._entities.pop(ref, None) is not None:
+        entity._delete(ref)
 
 
 def _mode(mode: Mode) -> Message:
