@@ -20,7 +20,7 @@ test: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy --strict vigateway
 	$(BIN)/coverage erase
-	$(BIN)/pytest -n 2 --cov --cov-report= -m "not slow and not kernel"
+	$(BIN)/pytest -n 2 --dist worksteal --cov --cov-report= -m "not slow and not kernel"
 	$(BIN)/coverage report --include='vigateway/safety/*' --fail-under=100
 	$(BIN)/coverage report --fail-under=90
 

@@ -34,7 +34,7 @@ async def test_a_ros2_node_engages_drives_and_the_silence_stops_the_car(
             "--generation",
             generation,
             "--drive",
-            "4",
+            "3",
             "--timeout",
             "60",
         )
@@ -61,7 +61,7 @@ async def test_an_emergency_request_stops_the_car_and_clamps_are_reported(tmp_pa
             "--domain",
             str(domain),
             "--drive",
-            "4",
+            "3",
             "--accel",
             "5",
             "--end",
