@@ -390,3 +390,16 @@ async def test_a_vehicle_that_drops_out_of_by_wire_is_an_error_until_engaged_aga
         assert not rig.ecu.model.dbw_engaged
         rig.engage()
         await rig.until(lambda: rig.gateway.platform.engaged and rig.ecu.model.dbw_engaged, 10)
+
+
+async def test_a_vehicle_that_never_takes_the_engage_is_a_warning_not_a_drop_out() -> None:
+    async with running() as rig, rig.streaming():
+        rig.ecu.model.driver_override = True  # the driver holds the wheel from the start
+        with structlog.testing.capture_logs() as logs:
+            rig.engage()
+            await rig.until(lambda: rig.gateway.counts["dbw_engage_refused"] >= 1, 5)
+        events = {e["event"]: e for e in logs}
+        assert events["dbw_engage_refused"]["log_level"] == "warning"
+        assert events["dbw_engage_refused"]["faults"] == ["driver_override"]
+        assert "dbw_dropped_out" not in events
+        assert not rig.ecu.model.dbw_engaged

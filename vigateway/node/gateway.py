@@ -54,7 +54,7 @@ from vigateway.node.sdnotify import SdNotify
 from vigateway.node.tx import TxSchedule
 from vigateway.node.watchdog import Watchdog
 from vigateway.platforms.interface import PlatformInterface, PlatformStatus
-from vigateway.safety import SafetyStateMachine, StopConfig
+from vigateway.safety import DbwState, SafetyStateMachine, StopConfig
 from vigateway.safety.intake import (
     Intake,
     IntakeConfig,
@@ -522,23 +522,26 @@ class Gateway:
             self.guard.error_frame(frame, now_ns)
             return
         engaged = self.platform.engaged
+        confirmed = getattr(self.platform, "dbw_state", DbwState.ENABLED) is DbwState.ENABLED
         if self.platform.update(frame, now_ns) is PlatformStatus.FOREIGN:
             self.guard.foreign_frame(frame, now_ns)
         if engaged and not self.platform.engaged:
-            self._dropped_out()
+            self._dropped_out(confirmed=confirmed)
         self.reporter.take_reports()
 
-    def _dropped_out(self) -> None:
-        """The vehicle reported itself out of by-wire, unasked: the gateway lost control of it.
+    def _dropped_out(self, *, confirmed: bool) -> None:
+        """The vehicle is out of by-wire, unasked: the gateway lost control of it, or never had it.
 
-        The driver took over, the kit faulted, or it judged the gateway's commands late. Nothing
-        sent now moves the vehicle; the stack's next engage asks again.
+        Once the vehicle had reported itself engaged (``confirmed``): the driver took over, the
+        kit faulted, or it judged the gateway's commands late (an error). Before: it did not
+        take the engage. Nothing sent now moves the vehicle; the stack's next engage asks again.
         """
-        self.counts["dbw_dropped_out"] += 1
+        event = "dbw_dropped_out" if confirmed else "dbw_engage_refused"
+        self.counts[event] += 1
         self.supervisor.require_engage()
         speed = self.sm.odometry.velocity_mps
-        self.log.error(
-            "dbw_dropped_out",
+        (self.log.error if confirmed else self.log.warning)(
+            event,
             velocity_mps=round(speed, 2) if math.isfinite(speed) else None,
             phase=str(self.supervisor.phase),
             faults=list(self.platform.vehicle_faults()),
