@@ -23,6 +23,7 @@ from typing import Any
 
 import msgspec
 
+from tests.node.harness import BASE
 from tests.node.monitor import SafetyMonitor
 from vigateway.bus import BusSettings
 from vigateway.config import Config, parse_config
@@ -31,21 +32,6 @@ from vigateway.node.system import System, open_system
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "vigateway_dbw.dbc"
 _counter = itertools.count()
-
-BASE = """
-[platform]
-name = "reference"
-[link]
-udp_port = 0
-[node]
-features = ["gear", "headlights", "wipers", "hazard_lights", "turn_indicators"]
-stamp_clock = "realtime"
-[watchdog]
-command_timeout_ms = 300
-resume_cycles = 5
-[ros2]
-enabled = true
-"""
 
 
 def domain_id() -> int:
@@ -67,9 +53,14 @@ def cyclone_xml(tmp: Path) -> Path:
 
 
 def config(domain: int, **ros2: object) -> Config:
+    """The end-to-end tests' config, on ROS time, the ROS 2 link on ``domain``."""
     base = parse_config(BASE)
     return dataclasses.replace(
-        base, ros2=msgspec.structs.replace(base.ros2, domain_id=domain, **ros2)
+        base,
+        node=msgspec.structs.replace(base.node, stamp_clock="realtime"),
+        # Real time on a loaded machine: a little more slack than the virtual-time tests'.
+        watchdog=msgspec.structs.replace(base.watchdog, command_timeout_ms=300),
+        ros2=msgspec.structs.replace(base.ros2, enabled=True, domain_id=domain, **ros2),
     )
 
 

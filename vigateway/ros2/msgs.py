@@ -17,7 +17,7 @@ annotations, which must be the types themselves.
 """
 
 from dataclasses import dataclass, field
-from types import SimpleNamespace
+from types import SimpleNamespace, new_class
 from typing import Literal
 
 from cyclonedds.idl import IdlStruct
@@ -125,39 +125,30 @@ def _auto_control(package: str) -> SimpleNamespace:
     )
 
 
+def _stamped_code(package: str, name: str, code: str) -> type:
+    """``builtin_interfaces/Time stamp`` and ``uint8 <code>``, as the DDS type ``name``."""
+
+    def body(ns: dict[str, object]) -> None:
+        ns["__annotations__"] = {"stamp": Time, code: t.uint8}
+        ns["stamp"] = field(default_factory=Time)
+        ns[code] = 0
+
+    made = new_class(name, (IdlStruct,), {"typename": _msg(package, name)}, body)
+    return dataclass(made)
+
+
 def _vehicle(package: str) -> SimpleNamespace:
     def srv(name: str, part: str) -> str:
         return f"{package}::srv::dds_::{name}_{part}_"
 
-    @dataclass
-    class GearCommand(IdlStruct, typename=_msg(package, "GearCommand")):
-        stamp: Time = field(default_factory=Time)
-        command: t.uint8 = 0
-
-    @dataclass
-    class GearReport(IdlStruct, typename=_msg(package, "GearReport")):
-        stamp: Time = field(default_factory=Time)
-        report: t.uint8 = 0
-
-    @dataclass
-    class TurnIndicatorsCommand(IdlStruct, typename=_msg(package, "TurnIndicatorsCommand")):
-        stamp: Time = field(default_factory=Time)
-        command: t.uint8 = 0
-
-    @dataclass
-    class TurnIndicatorsReport(IdlStruct, typename=_msg(package, "TurnIndicatorsReport")):
-        stamp: Time = field(default_factory=Time)
-        report: t.uint8 = 0
-
-    @dataclass
-    class HazardLightsCommand(IdlStruct, typename=_msg(package, "HazardLightsCommand")):
-        stamp: Time = field(default_factory=Time)
-        command: t.uint8 = 0
-
-    @dataclass
-    class HazardLightsReport(IdlStruct, typename=_msg(package, "HazardLightsReport")):
-        stamp: Time = field(default_factory=Time)
-        report: t.uint8 = 0
+    # A stamp and one code: the commands and reports of the gear, the turn indicators, the
+    # hazard lights, and the control mode's report.
+    coded = {
+        f"{thing}{kind}": _stamped_code(package, f"{thing}{kind}", kind.lower())
+        for thing in ("Gear", "TurnIndicators", "HazardLights")
+        for kind in ("Command", "Report")
+    }
+    coded["ControlModeReport"] = _stamped_code(package, "ControlModeReport", "mode")
 
     @dataclass
     class Engage(IdlStruct, typename=_msg(package, "Engage")):
@@ -175,11 +166,6 @@ def _vehicle(package: str) -> SimpleNamespace:
     class SteeringReport(IdlStruct, typename=_msg(package, "SteeringReport")):
         stamp: Time = field(default_factory=Time)
         steering_tire_angle: t.float32 = 0.0
-
-    @dataclass
-    class ControlModeReport(IdlStruct, typename=_msg(package, "ControlModeReport")):
-        stamp: Time = field(default_factory=Time)
-        mode: t.uint8 = 0
 
     @dataclass
     class ControlModeCommandRequest(IdlStruct, typename=srv("ControlModeCommand", "Request")):
@@ -217,7 +203,8 @@ def _vehicle(package: str) -> SimpleNamespace:
         hand_brake: bool = False
         horn: bool = False
 
-    return SimpleNamespace(**{k: v for k, v in locals().items() if isinstance(v, type)})
+    made = {k: v for k, v in locals().items() if isinstance(v, type)}
+    return SimpleNamespace(**made, **coded)
 
 
 def types_of(generation: Generation) -> SimpleNamespace:
