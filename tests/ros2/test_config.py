@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
+from vigateway.cli import main
 from vigateway.config import parse_config
 from vigateway.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_defaults_are_autowares_on_loopback() -> None:
@@ -74,3 +78,18 @@ def test_without_the_extra_the_config_says_what_to_install(tmp_path) -> None:
     assert f"{config}: ros2.enabled: the ROS 2 link needs the ros2 extra" in out.stderr
     assert "pip install 'vigateway[ros2]'" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_check_tells_how_the_link_joins_and_what_would_stop_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["check", "--config", str(ROOT / "configs" / "ros2.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "ros2: domain 0 on lo (peers 127.0.0.1), universe messages, namespace /" in out
+    assert "stamp_clock" not in out  # the shipped config stamps on ROS time
+    monotonic = tmp_path / "m.toml"
+    monotonic.write_text('[ros2]\nenabled = true\ndomain_id = 7\nnamespace = "/car2"\n')
+    assert main(["check", "--config", str(monotonic)]) == 0
+    out = capsys.readouterr().out
+    assert "ros2: domain 7 on lo (peers 127.0.0.1), universe messages, namespace /car2" in out
+    assert 'set node.stamp_clock = "realtime"' in out

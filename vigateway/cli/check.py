@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
+from typing import TextIO
 
-from vigateway.config import load_config
+from vigateway.config import Config, load_config
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.platforms.mapping import MessageCodec
@@ -66,4 +68,23 @@ def _run(args: argparse.Namespace) -> int:
     out.write(f"features supported: {supported}\n")
     out.write(f"features live: {live}\n")
     out.write(f"bus: {config.bus.interface} {config.bus.channel}\n")
+    if config.ros2.enabled:
+        _ros2(config, out)
     return 0
+
+
+def _ros2(config: Config, out: TextIO) -> None:
+    """The ROS 2 link as it will join, and what would stop it."""
+    r = config.ros2
+    discovery = "multicast" if r.multicast else "peers " + ", ".join(r.peers)
+    out.write(
+        f"ros2: domain {r.domain_id} on {r.interface} ({discovery}), {r.generation} messages, "
+        f"namespace {r.namespace or '/'}\n"
+    )
+    if importlib.util.find_spec("cyclonedds") is None:
+        out.write("ros2: the ros2 extra is not installed: pip install 'vigateway[ros2]'\n")
+    if config.node.stamp_clock != "realtime":
+        out.write(
+            "ros2: Autoware stamps on ROS time (the system clock): set node.stamp_clock ="
+            ' "realtime", or its commands are refused as old\n'
+        )
