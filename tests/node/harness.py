@@ -13,11 +13,15 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
-from collections.abc import AsyncIterator, Callable
+import logging
+from collections.abc import AsyncIterator, Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import can
 import msgspec
+import structlog
+import structlog.testing
 
 from vigateway.bus import BusSettings
 from vigateway.config import parse_config
@@ -118,6 +122,22 @@ class Rig:
         await self.stream(seconds)
         assert self.gateway.platform.engaged
         assert self.ecu.model.dbw_engaged
+
+
+@contextlib.contextmanager
+def captured_logs() -> Iterator[list[dict[str, Any]]]:
+    """Every log event while it is open, at every level.
+
+    ``structlog.testing.capture_logs`` replaces the processors only: a level filter that an
+    earlier test's command line configured (``vigateway.log``) would still drop warnings.
+    """
+    before = structlog.get_config()
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.NOTSET))
+    try:
+        with structlog.testing.capture_logs() as logs:
+            yield logs
+    finally:
+        structlog.configure(**before)
 
 
 def loop_ns() -> int:

@@ -13,7 +13,6 @@ from pathlib import Path
 import can
 import msgspec
 import pytest
-import structlog.testing
 
 from vigateway.errors import BusError
 from vigateway.link import protocol
@@ -31,7 +30,7 @@ from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase, StopReason
 from vigateway.sim.ecu import ENABLE_TIMEOUT_NS
 
-from .harness import drive, loop_ns, running
+from .harness import captured_logs, drive, loop_ns, running
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.looptime(start=1000)]
 
@@ -374,7 +373,7 @@ async def test_a_vehicle_that_drops_out_of_by_wire_is_an_error_until_engaged_aga
         speed = rig.ecu.model.velocity_mps
         assert speed > 1.0
         rig.client.drain()
-        with structlog.testing.capture_logs() as logs:
+        with captured_logs() as logs:
             # The kit judges the gateway's commands late (a stall, a loaded bus) and drops out.
             rig.ecu.enable_timeout_ns = 1
             await rig.until(lambda: not rig.gateway.platform.engaged, 5)
@@ -395,7 +394,7 @@ async def test_a_vehicle_that_drops_out_of_by_wire_is_an_error_until_engaged_aga
 async def test_a_vehicle_that_never_takes_the_engage_is_a_warning_not_a_drop_out() -> None:
     async with running() as rig, rig.streaming():
         rig.ecu.model.driver_override = True  # the driver holds the wheel from the start
-        with structlog.testing.capture_logs() as logs:
+        with captured_logs() as logs:
             rig.engage()
             await rig.until(lambda: rig.gateway.counts["dbw_engage_refused"] >= 1, 5)
         events = {e["event"]: e for e in logs}
