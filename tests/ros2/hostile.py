@@ -6,7 +6,8 @@
 bytes are not its CDR (cut short, random); ``wrong_layout``: a type with Control's name and
 another layout, with a 64 KiB string; ``flood``: valid Control as fast as it goes (past 10 kHz
 on most machines) for two seconds; ``unknown_codes``: a gear, turn-indicator, hazard-light and
-control mode that Autoware does not define. It prints ``{"sent": N}``.
+control mode that Autoware does not define; ``emergency_pulse``: an emergency request and its
+end, back to back. It prints ``{"sent": N}``.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ WrongControl = _struct(
 )
 
 
-def main() -> int:  # noqa: PLR0912 (one branch per scenario)
+def main() -> int:  # noqa: PLR0912, PLR0915 (one branch per scenario)
     parser = argparse.ArgumentParser()
     parser.add_argument("--domain", type=int, required=True)
     parser.add_argument("scenario")
@@ -99,6 +100,21 @@ def main() -> int:  # noqa: PLR0912 (one branch per scenario)
         end = time.monotonic() + 2.0
         while time.monotonic() < end:
             w.write(sample)
+            sent += 1
+    elif args.scenario == "emergency_pulse":
+        kind = types["tier4_vehicle_msgs/msg/VehicleEmergencyStamped"]
+        # A writer that keeps its samples (with keep-last-1 DDS itself may deliver the last only).
+        keeps = Qos(
+            Policy.Reliability.Reliable(duration(seconds=1)),
+            Policy.Durability.Volatile,
+            Policy.History.KeepLast(16),
+        )
+        w = DataWriter(dp, Topic(dp, "rt/control/command/emergency_cmd", kind), keeps)
+        time.sleep(1.0)  # matched
+        stamp = types["builtin_interfaces/msg/Time"]
+        # The first wakes the link; the pulse comes while it waits its turn: one take.
+        for on in (False, True, False):
+            w.write(kind(stamp=stamp(sec=1, nanosec=0), emergency=on))
             sent += 1
     elif args.scenario == "unknown_codes":
         stamp = types["builtin_interfaces/msg/Time"]

@@ -18,7 +18,7 @@ import pytest
 
 pytest.importorskip("cyclonedds", reason="the ros2 extra is not installed")
 
-from vigateway.safety.supervisor import Phase
+from vigateway.safety.supervisor import Phase, StopReason
 
 from .rig import ROOT, config, cyclone_xml, domain_id, events, gateway
 
@@ -103,3 +103,14 @@ async def test_a_flood_is_superseded_and_bounded(tmp_path: Path) -> None:
         assert not g.platform.engaged
         assert system.ecu is not None
         assert system.ecu.model.velocity_mps == 0.0
+
+
+async def test_an_emergency_pulse_is_never_superseded(tmp_path: Path) -> None:
+    """``true`` then ``false`` in one take: the request still stops the car."""
+    domain = domain_id()
+    async with gateway(config(domain, max_rate_hz=5)) as (system, _monitor):
+        g = system.gateway
+        assert await hostile(tmp_path, domain, "emergency_pulse") == 3
+        assert g.counts["emergency_requests"] == 1, dict(g.counts)
+        assert g.supervisor.reason is StopReason.EMERGENCY
+        assert StopReason.EMERGENCY not in g.supervisor.critical  # and its end was taken too

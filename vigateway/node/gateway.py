@@ -282,12 +282,18 @@ class Gateway:
                 await running
 
     def _emergency(self, on: bool) -> None:
-        """The stack's emergency request: the watchdog stops the car while it lasts."""
+        """The stack's emergency request: the watchdog stops the car while it lasts.
+
+        A request ticks the watchdog at once: the stop starts (and its first frame goes out)
+        even if the request ends before the next tick.
+        """
         if on != self.watchdog.emergency:
             self.watchdog.emergency = on
             self.counts["emergency_requests" if on else "emergency_cleared"] += 1
             level = self.log.warning if on else self.log.info
             level("emergency_request", on=on)
+            if on and not self._done.is_set():
+                self.watchdog.tick(self.clock())
 
     async def _listen_first(self) -> None:
         """Hear the bus before sending: another gateway may already drive this vehicle."""

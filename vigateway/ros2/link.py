@@ -56,7 +56,8 @@ _RELIABLE = Policy.Reliability.Reliable(duration(seconds=1))
 READER_QOS = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(_DEPTH))
 STATUS_QOS = Qos(_RELIABLE, Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
 STREAM_QOS = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(1))
-SERVICE_QOS = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepAll)
+SERVICE_QOS = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(10))
+"""ROS 2's default for services (a flood of requests keeps the last ten, not every one)."""
 
 
 def cyclone_config(settings: Ros2Section) -> str:
@@ -100,6 +101,7 @@ class Ros2Link:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._turn = 0
         self._hazard = 0
+        self._domain: Domain | None = None
         self._participant: DomainParticipant | None = None
         self._readers: list[tuple[DataReader[Any], Callable[[Any, int], None]]] = []
         self._writers: dict[str, DataWriter[Any]] = {}
@@ -187,10 +189,10 @@ class Ros2Link:
         self._loop = None
         entities: list[Any] = [reader for reader, _ in self._readers]
         entities += [*self._writers.values(), self._service_reader, self._participant]
-        entities.append(getattr(self, "_domain", None))
+        entities.append(self._domain)
         self._readers.clear()
         self._writers.clear()
-        self._service_reader = self._participant = None
+        self._service_reader = self._participant = self._domain = None
         for entity in entities:
             if entity is not None:
                 _delete(entity)
@@ -234,8 +236,14 @@ class Ros2Link:
                 continue
             self.counts["ros2_samples"] += len(samples)
             self.counts["ros2_superseded"] += len(samples) - 1
+            acted = [samples[-1]]
+            if handler == self._on_emergency:
+                # An emergency request is never superseded: one in the take stops the car, and
+                # a later ``false`` in the same take ends the request after it.
+                acted[:0] = [x for x in samples[:-1] if x.emergency][:1]
             try:
-                handler(samples[-1], self.clock())
+                for sample in acted:
+                    handler(sample, self.clock())
             except convert.RefusedError as err:
                 self._refused(err.code, err.reason)
         if self._service_reader is not None:
