@@ -234,13 +234,13 @@ class Ros2Link:
             samples = self._take(reader)
             if not samples:
                 continue
-            self.counts["ros2_samples"] += len(samples)
-            self.counts["ros2_superseded"] += len(samples) - 1
             acted = [samples[-1]]
             if handler == self._on_emergency:
                 # An emergency request is never superseded: one in the take stops the car, and
                 # a later ``false`` in the same take ends the request after it.
                 acted[:0] = [x for x in samples[:-1] if x.emergency][:1]
+            self.counts["ros2_samples"] += len(samples)
+            self.counts["ros2_superseded"] += len(samples) - len(acted)
             try:
                 for sample in acted:
                     handler(sample, self.clock())
