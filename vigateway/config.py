@@ -233,9 +233,10 @@ class Ros2Section(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """The network interface DDS binds to; another than loopback must be named."""
     multicast: bool = False
     """Multicast discovery; off, the participants find each other through ``peers``."""
-    peers: list[Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_.:-]{1,255}$")]] = msgspec.field(
-        default_factory=lambda: ["127.0.0.1"]
-    )
+    peers: Annotated[
+        list[Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_.:-]{1,255}$")]],
+        msgspec.Meta(max_length=64),
+    ] = msgspec.field(default_factory=lambda: ["127.0.0.1"])
     """Addresses (or host names) of the stack's hosts for unicast discovery."""
     max_rate_hz: Annotated[float, _range(1, 10_000)] = 500
     """Intake passes per second at most; samples that arrive faster are superseded (counted)."""

@@ -36,6 +36,7 @@ def test_the_defaults_are_autowares_on_loopback() -> None:
         ('interface = "lo\\"/><x a=\\""', "ros2.interface"),  # no markup reaches the XML
         ('peers = ["1.2.3.4\\"/>"]', "ros2.peers"),
         ("peers = []", "ros2.peers"),
+        ("peers = [" + ", ".join(['"10.0.0.1"'] * 65) + "]", "ros2.peers"),  # a bounded list
         ("domain_id = 233", "ros2.domain_id"),
         ("domain_id = -1", "ros2.domain_id"),
         ('generation = "humble"', "ros2.generation"),
