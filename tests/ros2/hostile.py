@@ -4,10 +4,10 @@
 
 ``nan``: Control with NaN and infinite fields; ``garbage``: samples of the right type whose
 bytes are not its CDR (cut short, random); ``wrong_layout``: a type with Control's name and
-another layout, with a 64 KiB string; ``flood``: valid Control as fast as it goes (past 10 kHz
-on most machines) for two seconds; ``unknown_codes``: a gear, turn-indicator, hazard-light and
-control mode that Autoware does not define; ``emergency_pulse``: an emergency request and its
-end, back to back. It prints ``{"sent": N}``.
+another layout, with a 64 KiB string; ``flood``: valid Control as fast as it goes (about 23,000
+writes a second, unmatched, on the machine this was written on) for two seconds;
+``unknown_codes``: a gear, turn-indicator and hazard-light code that Autoware does not define;
+``emergency_pulse``: an emergency request and its end, back to back. It prints ``{"sent": N}``.
 """
 
 from __future__ import annotations

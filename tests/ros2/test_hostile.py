@@ -1,10 +1,11 @@
 """Hostile ROS 2 participants change nothing unsafe, and what they sent is counted.
 
 Each scenario of :mod:`tests.ros2.hostile` runs in its own process against a gateway that is
-not engaged (its car at a standstill) and one that is engaged and driving: NaN and infinity,
-bytes that are not CDR, a type with Control's name and another layout, a flood, codes Autoware
-does not define. Afterwards the car has not moved by them, the gateway still sends its frames,
-every frame passed the safety monitor, and the gateway counted what it refused.
+not engaged (its car at a standstill): NaN and infinity, bytes that are not CDR, a type with
+Control's name and another layout, a flood, codes Autoware does not define, an emergency pulse.
+Afterwards the car has not moved by them, the gateway still sends its frames, every frame passed
+the safety monitor, and the gateway counted what it refused. (Refusals while driving are the
+intake's, the same for every link: ``tests/node/test_hostile.py``.)
 """
 
 from __future__ import annotations
