@@ -26,12 +26,10 @@ import numpy as np
 import numpy.typing as npt
 
 from vigateway.errors import VigatewayError
-from vigateway.replay.frames import RX, TX, BadLine, FrameBatch, empty_batch
+from vigateway.replay.frames import MAX_NS_SECONDS, RX, TX, BadLine, FrameBatch, empty_batch
 
 CAN_ERR_FLAG = 0x20000000
 CAN_EFF_MASK = 0x1FFFFFFF
-_MAX_SECONDS = 9_223_372_035
-"""The last whole second whose nanoseconds fit an int64 (April 2262): Parquet's TIMESTAMP."""
 _OVER_29_BITS = 0xC0000000
 """Bits 30 and 31 of an 8-digit id: no CAN id has them (can-utils reads bit 30 as RTR)."""
 FD_LENGTHS = frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64})
@@ -380,9 +378,9 @@ def _fill(  # noqa: PLR0913, PLR0917 (the columns being filled)
             names.append(name)
         lookup.append(names.index(name))
     channel[r] = np.asarray(lookup, np.int32)[inverse.ravel()]
-    # Past 2**53 the digits are not exact in a double; past _MAX_SECONDS the nanoseconds are
+    # Past 2**53 the digits are not exact in a double; past MAX_NS_SECONDS the nanoseconds are
     # not an int64: both go to the slow path.
-    fits: npt.NDArray[np.bool_] = (exact < 2**53) & (whole <= _MAX_SECONDS)
+    fits: npt.NDArray[np.bool_] = (exact < 2**53) & (whole <= MAX_NS_SECONDS)
     return fits
 
 
@@ -395,7 +393,7 @@ def _parse_line(  # noqa: PLR0911, PLR0912 (one return per reason a line is refu
         return "not a candump line"
     whole, frac, channel, ident_text, sep, body, flag = m.groups()
     t = float(whole + b"." + frac)
-    if int(whole) > _MAX_SECONDS:
+    if int(whole) > MAX_NS_SECONDS:
         return "a timestamp past 9223372035 s (April 2262: nanoseconds past 64 bits)"
     ident = int(ident_text, 16)
     if len(ident_text) == 3:

@@ -36,7 +36,7 @@ import pyarrow.parquet as pq
 
 from vigateway.errors import OutputError
 from vigateway.replay.decoder import Decoded
-from vigateway.replay.frames import FrameBatch
+from vigateway.replay.frames import MAX_NS_SECONDS, FrameBatch
 
 Format = Literal["jsonl", "csv", "parquet"]
 _FLUSH_ROWS = 300000
@@ -153,8 +153,6 @@ class JsonlWriter:
             os.close(devnull)
 
 
-_NS_SECONDS = 9_223_372_035.0
-"""Seconds whose nanoseconds fit an int64 (to April 2262, back to 1677)."""
 LEADING = ("log", "channel", "frame_id", "timestamp", "t")
 """The columns before the signals, in every table (and ``message``, the partition)."""
 _RESERVED = {name.casefold() for name in (*LEADING, "message")}
@@ -174,7 +172,7 @@ def timestamps(t: np.ndarray[Any, Any], t_ns: np.ndarray[Any, Any] | None) -> pa
     kind = pa.timestamp("ns", tz="UTC")
     if t_ns is not None:
         return from_numpy(t_ns.astype(np.int64, copy=False), arrow_type=kind)
-    outside = ~(np.abs(t) <= _NS_SECONDS)  # NaN too: null, not a wrapped integer
+    outside = ~(np.abs(t) <= MAX_NS_SECONDS)  # NaN too: null, not a wrapped integer
     t = np.where(outside, 0.0, t)
     seconds = np.floor(t)
     fraction = np.round((t - seconds) * 1e9).astype(np.int64)
