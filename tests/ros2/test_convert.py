@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import pytest
 
 pytest.importorskip("cyclonedds", reason="the ros2 extra is not installed")
 
-from vigateway.messages import Blinker, Gear, Mode, ReportedMode, VehicleStateReport
+from vigateway.config import parse_config
+from vigateway.messages import (
+    Blinker,
+    Gear,
+    Mode,
+    ReportedMode,
+    VehicleOdometry,
+    VehicleStateReport,
+)
 from vigateway.ros2 import convert
+from vigateway.ros2.link import Ros2Link
 from vigateway.ros2.msgs import types_of
 
 U = types_of("universe")
@@ -195,3 +205,60 @@ def test_stamps_past_the_type_are_clamped() -> None:
     t = convert.to_time(U, 2**63 - 1)
     assert (t.sec, t.nanosec) == (2**31 - 1, (2**63 - 1) % 10**9)
     assert convert.to_time(U, -5) == U.Time(0, 0)
+
+
+@pytest.mark.parametrize("nanosec", [10**9, 2**32 - 1])
+def test_a_stamp_with_a_second_or_more_of_nanoseconds_is_refused(nanosec: int) -> None:
+    with pytest.raises(convert.RefusedError) as info:
+        convert.gear_command(U.GearCommand(U.Time(1, nanosec), 2))
+    assert info.value.code == "bad_stamp"
+
+
+@pytest.mark.parametrize("auto", [False, True])
+def test_odometry_reports(auto: bool) -> None:
+    ty = types_of("auto" if auto else "universe")
+    odometry = VehicleOdometry(5, 3.5, 0.25, -0.125)
+    samples = convert.odometry_reports(ty, odometry, 2_000_000_001, auto=auto)
+    names = [type(s).__name__ for s in samples]
+    assert names == ["VelocityReport", "SteeringReport"] + (["VehicleOdometry"] if auto else [])
+    velocity, steering = samples[:2]
+    assert velocity.longitudinal_velocity == 3.5
+    assert velocity.header == ty.Header(ty.Time(2, 1), "base_link")
+    assert steering.steering_tire_angle == 0.25
+    for sample in samples:  # every one serializes
+        assert sample.serialize()
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 1e300, -3.5e38])
+@pytest.mark.parametrize("field", ["velocity_mps", "front_wheel_angle_rad", "rear_wheel_angle_rad"])
+def test_an_odometry_that_is_no_number_or_past_float32_is_not_published(
+    bad: float, field: str
+) -> None:
+    """Not a speed of 0, and not an exception in the gateway's report path."""
+    odometry = VehicleOdometry(**{"stamp_ns": 1, field: bad})
+    with pytest.raises(convert.RefusedError, match=field) as info:
+        convert.odometry_reports(types_of("auto"), odometry, 1, auto=True)
+    assert info.value.code == ("not_finite" if not math.isfinite(bad) else "out_of_range")
+
+
+def test_the_link_counts_an_odometry_it_does_not_publish() -> None:
+    counts: Counter[str] = Counter()
+    link = Ros2Link(
+        parse_config("[ros2]\nenabled = true\n").ros2,
+        admit=lambda _m, _t: None,
+        set_emergency=lambda _on: None,
+        clock=lambda: 0,
+        realtime_stamps=False,
+        counts=counts,
+    )
+    link.publish_report({"type": "vehicle_odometry", "stamp_ns": 1, "velocity_mps": math.nan})
+    assert counts["ros2_unpublished_not_finite"] == 1
+
+
+@pytest.mark.parametrize(("code", "sent"), [(300, 0), (-1, 0), (255, 255), (2, 2)])
+def test_autos_state_report_never_wraps_a_code(code: int, sent: int) -> None:
+    a = types_of("auto")
+    report = convert.vehicle_state_report(a, VehicleStateReport(gear=code, fuel=900), 0)
+    assert report.gear == sent
+    assert report.fuel == 255
+    assert report.serialize()

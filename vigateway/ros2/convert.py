@@ -31,6 +31,7 @@ from vigateway.messages import (
 
 _NS = 1_000_000_000
 _MAX_SEC = 2**31 - 1
+_FLOAT32_MAX = 3.4028234663852886e38
 
 GEAR_COMMAND: dict[int, Gear] = {
     0: Gear.NO_COMMAND,
@@ -96,7 +97,12 @@ class RefusedError(ValueError):
 
 
 def stamp_ns(time: Any) -> int:
-    """Nanoseconds of a ``builtin_interfaces/Time`` (0 stays 0: unstamped)."""
+    """Nanoseconds of a ``builtin_interfaces/Time`` (0 stays 0: unstamped).
+
+    ``nanosec`` of a second or more is no time (``builtin_interfaces`` keeps it below 10^9).
+    """
+    if not 0 <= int(time.nanosec) < _NS:
+        raise RefusedError("bad_stamp", f"a stamp's nanosec is {time.nanosec}, not below 10^9")
     return int(time.sec) * _NS + int(time.nanosec)
 
 
@@ -104,6 +110,13 @@ def to_time(types: SimpleNamespace, ns: int) -> Any:
     """A ``builtin_interfaces/Time`` of ``ns`` (clamped to the type's range)."""
     sec, nanosec = divmod(max(ns, 0), _NS)
     return types.Time(min(sec, _MAX_SEC), nanosec)
+
+
+def _float32(name: str, value: float) -> float:
+    value = _finite(name, value)
+    if abs(value) > _FLOAT32_MAX:
+        raise RefusedError("out_of_range", f"{name} is {value}, past float32")
+    return value
 
 
 def _finite(name: str, value: float) -> float:
@@ -188,26 +201,26 @@ def engage(msg: Any) -> Mode:
     return Mode.AUTONOMOUS if msg.engage else Mode.MANUAL
 
 
-def velocity_report(types: SimpleNamespace, odometry: VehicleOdometry, stamp: int) -> Any:
-    """``VelocityReport`` of an odometry (frame ``base_link``; no lateral speed is measured)."""
-    return types.VelocityReport(
-        types.Header(to_time(types, stamp), "base_link"), odometry.velocity_mps, 0.0, 0.0
-    )
+def odometry_reports(
+    types: SimpleNamespace, odometry: VehicleOdometry, stamp: int, *, auto: bool
+) -> list[Any]:
+    """The velocity and steering reports of an odometry (and Auto's ``VehicleOdometry``).
 
-
-def steering_report(types: SimpleNamespace, odometry: VehicleOdometry, stamp: int) -> Any:
-    """``SteeringReport`` of an odometry."""
-    return types.SteeringReport(to_time(types, stamp), odometry.front_wheel_angle_rad)
-
-
-def vehicle_odometry(types: SimpleNamespace, odometry: VehicleOdometry, stamp: int) -> Any:
-    """The Auto generation's ``VehicleOdometry``."""
-    return types.VehicleOdometry(
-        to_time(types, stamp),
-        odometry.velocity_mps,
-        odometry.front_wheel_angle_rad,
-        odometry.rear_wheel_angle_rad,
-    )
+    ``VelocityReport`` is in frame ``base_link`` with no lateral speed (none is measured). A
+    value that is not finite, or past float32's range (a DBC's float64 signal), is refused, not
+    sent: an unknown speed is no speed of 0 (Autoware: an unknown status is not published).
+    """
+    speed = _float32("odometry.velocity_mps", odometry.velocity_mps)
+    front = _float32("odometry.front_wheel_angle_rad", odometry.front_wheel_angle_rad)
+    rear = _float32("odometry.rear_wheel_angle_rad", odometry.rear_wheel_angle_rad)
+    time = to_time(types, stamp)
+    out = [
+        types.VelocityReport(types.Header(time, "base_link"), speed, 0.0, 0.0),
+        types.SteeringReport(time, front),
+    ]
+    if auto:
+        out.append(types.VehicleOdometry(time, speed, front, rear))
+    return out
 
 
 def state_reports(types: SimpleNamespace, report: VehicleStateReport, stamp: int) -> list[Any]:
@@ -235,14 +248,15 @@ def vehicle_state_report(types: SimpleNamespace, report: VehicleStateReport, sta
     return types.VehicleStateReport(
         to_time(types, stamp),
         min(max(int(report.fuel), 0), 255),
-        int(report.blinker) & 0xFF,
-        int(report.headlight) & 0xFF,
-        int(report.wiper) & 0xFF,
-        int(report.gear) & 0xFF,
-        int(report.mode) & 0xFF,
+        *(_code(getattr(report, k)) for k in ("blinker", "headlight", "wiper", "gear", "mode")),
         bool(report.hand_brake),
         bool(report.horn),
     )
+
+
+def _code(value: int) -> int:
+    """A uint8 code; one outside 0-255 (a kit's unknown value) is 0, never wrapped into another."""
+    return int(value) if 0 <= int(value) <= 255 else 0
 
 
 def _lookup(table: dict[Any, int], enum: type, value: int) -> int | None:

@@ -17,7 +17,6 @@ most ``max_rate_hz`` times a second: samples that arrived meanwhile are supersed
 from __future__ import annotations
 
 import asyncio
-import math
 import os
 import time
 from collections import Counter
@@ -317,12 +316,16 @@ class Ros2Link:
         kind = obj.get("type")
         if kind == "vehicle_odometry":
             odometry = VehicleOdometry(**_fields(VehicleOdometry, obj))
-            stamp = self._stamp(odometry.stamp_ns)
-            ty = self.types
-            self._write(convert.velocity_report(ty, odometry, stamp))
-            self._write(convert.steering_report(ty, odometry, stamp))
-            if self.settings.generation == "auto":
-                self._write(convert.vehicle_odometry(ty, odometry, stamp))
+            auto = self.settings.generation == "auto"
+            try:
+                samples = convert.odometry_reports(
+                    self.types, odometry, self._stamp(odometry.stamp_ns), auto=auto
+                )
+            except convert.RefusedError as err:
+                self.counts[f"ros2_unpublished_{err.code}"] += 1
+                return
+            for sample in samples:
+                self._write(sample)
         elif kind == "vehicle_state_report":
             report = VehicleStateReport(**_fields(VehicleStateReport, obj))
             stamp = self._stamp(report.stamp_ns)
@@ -366,11 +369,5 @@ def _mode(mode: Mode) -> Message:
 
 
 def _fields(cls: type, obj: dict[str, object]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for f in fields(cls):
-        value = obj.get(f.name)
-        if isinstance(value, float) and not math.isfinite(value):
-            value = 0.0 if f.name != "stamp_ns" else 0
-        if value is not None:
-            out[f.name] = value
-    return out
+    """The fields of ``cls`` in one of the gateway's report dicts."""
+    return {f.name: obj[f.name] for f in fields(cls) if f.name in obj}
