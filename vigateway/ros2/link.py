@@ -102,7 +102,7 @@ class Ros2Link:
         self._hazard = 0
         self._domain: Domain | None = None
         self._participant: DomainParticipant | None = None
-        self._readers: list[tuple[DataReader[Any], Callable[[Any, int], None]]] = []
+        self._readers: list[tuple[DataReader[Any], Callable[[Any, int], None], _Pick]] = []
         self._writers: dict[str, DataWriter[Any]] = {}
         self._service_reader: DataReader[Any] | None = None
 
@@ -128,17 +128,17 @@ class Ros2Link:
             raise ConfigError(msg, key="ros2.interface") from err
         self._participant = dp
         listener = Listener(on_data_available=lambda _reader: self._wake())  # type: ignore[no-untyped-call]
-        inputs: list[tuple[str, type, Callable[[Any, int], None]]] = [
-            ("control_cmd", ty.Control, self._on_control),
-            ("gear_cmd", ty.GearCommand, self._on_gear),
-            ("turn_indicators_cmd", ty.TurnIndicatorsCommand, self._on_turn),
-            ("hazard_lights_cmd", ty.HazardLightsCommand, self._on_hazard),
-            ("emergency_cmd", ty.VehicleEmergencyStamped, self._on_emergency),
-            ("engage", ty.Engage, self._on_engage),
+        inputs: list[tuple[str, type, Callable[[Any, int], None], _Pick]] = [
+            ("control_cmd", ty.Control, self._on_control, _newest),
+            ("gear_cmd", ty.GearCommand, self._on_gear, _newest),
+            ("turn_indicators_cmd", ty.TurnIndicatorsCommand, self._on_turn, _newest),
+            ("hazard_lights_cmd", ty.HazardLightsCommand, self._on_hazard, _newest),
+            ("emergency_cmd", ty.VehicleEmergencyStamped, self._on_emergency, _emergency_kept),
+            ("engage", ty.Engage, self._on_engage, _newest),
         ]
-        for key, kind, handler in inputs:
+        for key, kind, handler, pick in inputs:
             topic: Topic[Any] = Topic(dp, f"rt{self.name(key)}", kind)
-            self._readers.append((DataReader(dp, topic, READER_QOS, listener), handler))
+            self._readers.append((DataReader(dp, topic, READER_QOS, listener), handler, pick))
         outputs: list[tuple[str, type, Qos]] = [
             ("velocity_status", ty.VelocityReport, STREAM_QOS),
             ("steering_status", ty.SteeringReport, STREAM_QOS),
@@ -186,7 +186,7 @@ class Ros2Link:
     def close(self) -> None:
         """Leave the domain: every reader, writer and the participant deleted now."""
         self._loop = None
-        entities: list[Any] = [reader for reader, _ in self._readers]
+        entities: list[Any] = [reader for reader, _, _ in self._readers]
         entities += [*self._writers.values(), self._service_reader, self._participant]
         entities.append(self._domain)
         self._readers.clear()
@@ -228,16 +228,12 @@ class Ros2Link:
             self._wake_pending = False
 
     def take(self) -> None:
-        """Take every reader's samples; act on the newest of each topic, answer each request."""
-        for reader, handler in self._readers:
+        """Take every reader's samples; act on those its pick keeps, answer each request."""
+        for reader, handler, pick in self._readers:
             samples = self._take(reader)
             if not samples:
                 continue
-            acted = [samples[-1]]
-            if handler == self._on_emergency:
-                # An emergency request is never superseded: one in the take stops the car, and
-                # a later ``false`` in the same take ends the request after it.
-                acted[:0] = [x for x in samples[:-1] if x.emergency][:1]
+            acted = pick(samples)
             self.counts["ros2_samples"] += len(samples)
             self.counts["ros2_superseded"] += len(samples) - len(acted)
             try:
@@ -355,6 +351,22 @@ class Ros2Link:
 
 
 _STRINGS = frozenset({"gateway_status", "safety_report"})
+_Pick = Callable[[list[Any]], list[Any]]
+"""Which samples of one take are acted on, in order."""
+
+
+def _newest(samples: list[Any]) -> list[Any]:
+    """Only the latest command is valid (Autoware's rule): the rest are superseded."""
+    return samples[-1:]
+
+
+def _emergency_kept(samples: list[Any]) -> list[Any]:
+    """An emergency request is never superseded: the first in the take, then the newest.
+
+    A later ``false`` in the same take ends the request after it has stopped the car.
+    """
+    first = [x for x in samples[:-1] if x.emergency][:1]
+    return [*first, samples[-1]]
 
 
 def _delete(entity: Any) -> None:
