@@ -178,7 +178,8 @@ def _modules_after(argv: list[str]) -> set[str]:
         f"    main({argv!r})\n"
         "except SystemExit:\n"
         "    pass\n"
-        "heavy = ('numpy', 'pyarrow', 'cantools', 'can', 'vigateway.replay', 'vigateway.node')\n"
+        "heavy = ('numpy', 'pyarrow', 'cantools', 'can', 'asyncio',\n"
+        "         'vigateway.replay', 'vigateway.node')\n"
         "print('imported:', *(m for m in heavy if m in sys.modules))\n"
     )
     done = subprocess.run(

@@ -7,10 +7,13 @@ interrupt leaves behind with ``set_defaults(on_interrupt=...)``.
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import signal
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import asyncio
 
 INTERRUPTED = 130
 """The exit status after Ctrl-C (128 + SIGINT), as shells report it."""
@@ -31,6 +34,8 @@ def after_stop(signals: list[signal.Signals], done: str | None) -> int:
 
 def stop_on_signals(stop: asyncio.Event, received: list[signal.Signals]) -> None:
     """On the running loop: SIGINT and SIGTERM set ``stop``; each is appended to ``received``."""
+    import asyncio  # noqa: PLC0415 (the commands without a loop, and --version, never load it)
+
     loop = asyncio.get_running_loop()
 
     def on_signal(sig: signal.Signals) -> None:
