@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-kernel bench mutation man clean
+.PHONY: demo test test-slow test-kernel test-systemd bench mutation man clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -m venv $(VENV) || { echo "error: '$(PYTHON) -m venv' failed; on Debian install python3-venv" >&2; exit 1; }
@@ -34,6 +34,12 @@ test-slow: $(STAMP)
 test-kernel: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[kernel]'
 	$(BIN)/python -m tests.kernel.vm
+
+# The service under a real systemd (tests/kernel/test_systemd.py): the README's install steps
+# in a VM whose PID 1 is systemd, copy-on-write; the same system packages as test-kernel.
+test-systemd: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[kernel]'
+	$(BIN)/python -m tests.kernel.systemd_vm
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_safety.py

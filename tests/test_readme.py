@@ -36,15 +36,17 @@ def test_readme_test_command_is_what_ci_runs() -> None:
     commands = [
         line for line in ci.strip().splitlines() if not line.startswith(("#", "set ", "cd "))
     ]
-    # The README's test command, as it gives it, then the real-time and kernel tiers it names.
+    # The README's test command, as it gives it, then the real-time, kernel and systemd tiers.
     assert commands == [
         "make test",
         "make test-slow",
         "bash tests/kernel/install-vm.sh",
         "make test-kernel",
+        "make test-systemd",
     ]
     assert "`make test-slow`" in readme
     assert "`make test-kernel`" in readme
+    assert "`make test-systemd`" in readme
 
 
 def _synopsis() -> dict[str, set[str]]:

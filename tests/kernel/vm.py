@@ -42,7 +42,7 @@ def _pytest(args: list[str]) -> list[str]:
     ]
 
 
-def _kernel() -> Path | None:
+def kernel_image() -> Path | None:
     kernels = sorted(Path("/boot").glob("vmlinuz-*"), key=lambda p: p.stat().st_mtime)
     return kernels[-1] if kernels else None
 
@@ -56,7 +56,7 @@ def main(args: list[str]) -> int:
     bin_dir = Path(sys.executable).parent
     path = f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}"
     vng = shutil.which("vng", path=path)
-    kernel = _kernel()
+    kernel = kernel_image()
     if vng is None or kernel is None or shutil.which("qemu-system-x86_64") is None:
         print(
             f"error: the kernel tier cannot run here ({why}), nor in a VM: it needs "
