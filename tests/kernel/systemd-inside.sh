@@ -2,8 +2,8 @@
 # In the VM that tests/kernel/systemd_vm.py boots with systemd as PID 1, from its rescue shell:
 # copy-on-write overlays (their changes in the VM's memory, nothing reaches the host) over what
 # the README's install steps and the tests write (the clone too: it may live under /tmp), then
-# the systemd tests. Arguments: the clone, the virtual
-# environment built outside, the slowdown factor.
+# the systemd tests. Arguments: the clone, the virtual environment built outside, the slowdown
+# factor.
 set -u
 root=$1 venv=$2 slow=$3
 mkdir -p /run/vigateway-cow && mount -t tmpfs -o size=1200M,mode=0755 tmpfs /run/vigateway-cow || exit 1
