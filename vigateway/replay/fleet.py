@@ -87,7 +87,7 @@ def decode_log(
 
     from vigateway.replay.decoder import Decoder  # noqa: PLC0415
     from vigateway.replay.logs import Frames  # noqa: PLC0415
-    from vigateway.replay.output import arrow_table  # noqa: PLC0415
+    from vigateway.replay.output import arrow_table, dictionaries  # noqa: PLC0415
 
     decoder = Decoder(
         _database(str(dbc)),
@@ -97,8 +97,9 @@ def decode_log(
     parts: list[pa.Table] = []
     lines: list[Any] = []
     for batch in Frames([str(path)], strict=False, progress=False):
+        shared = dictionaries(batch)
         for d in decoder.decode(batch):
-            table = arrow_table(batch, d)
+            table = arrow_table(batch, d, shared)
             parts.append(table.add_column(5, "message", pa.array([d.message] * len(d.rows))))
             lines.append(batch.line[d.rows])
     if not parts:

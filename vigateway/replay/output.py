@@ -17,6 +17,7 @@ signal's inf, -inf or NaN is the string "inf", "-inf" or "nan" there (Parquet ke
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import operator
 import os
@@ -256,8 +257,9 @@ class TableWriter:
 
     def write(self, batch: FrameBatch, decoded: list[Decoded]) -> None:
         """The frames of one batch, appended to each message's table."""
+        shared = dictionaries(batch)
         for d in decoded:
-            self._buffered.setdefault(d.message, []).append(arrow_table(batch, d))
+            self._buffered.setdefault(d.message, []).append(arrow_table(batch, d, shared))
             self._buffered_rows += len(d.rows)
         if self._buffered_rows >= _FLUSH_ROWS:
             self._flush()
@@ -343,13 +345,24 @@ class TableWriter:
             path.parent.rmdir()  # only if it is empty: another part may be there
 
 
-def arrow_table(batch: FrameBatch, d: Decoded) -> pa.Table:
-    """One message's decoded frames of a batch as a table: the leading columns, the signals."""
-    names = strings(batch.channels)
+def dictionaries(batch: FrameBatch) -> tuple[pa.Array, pa.Array]:
+    """The batch's channel names and its log's name as Arrow arrays.
+
+    The dictionaries of the ``channel`` and ``log`` columns of every message's table of it.
+    """
+    return strings(batch.channels), strings([batch.log])
+
+
+def arrow_table(
+    batch: FrameBatch, d: Decoded, shared: tuple[pa.Array, pa.Array] | None = None
+) -> pa.Table:
+    """One message's decoded frames of a batch as a table: the leading columns, the signals.
+
+    ``shared``: the batch's :func:`dictionaries` (made once for all its messages).
+    """
+    names, log = shared if shared is not None else dictionaries(batch)
     codes = from_numpy(batch.channel[d.rows].astype(np.int32, copy=False))
-    logs = pa.DictionaryArray.from_arrays(
-        from_numpy(np.zeros(len(d.rows), np.int32)), strings([batch.log])
-    )
+    logs = pa.DictionaryArray.from_arrays(from_numpy(np.zeros(len(d.rows), np.int32)), log)
     t = batch.t[d.rows]
     arrays = [
         logs,
@@ -390,7 +403,7 @@ def from_numpy(
     that imports pandas where it is installed (a quarter of a second of a short decode).
     """
     values = np.ascontiguousarray(values)
-    kind = arrow_type if arrow_type is not None else pa.from_numpy_dtype(values.dtype)
+    kind = arrow_type if arrow_type is not None else _arrow_type(values.dtype)
     validity, null_count = None, 0
     if nulls is not None and nulls.any():
         validity = pa.py_buffer(np.packbits(~nulls, bitorder="little"))
@@ -398,6 +411,12 @@ def from_numpy(
     bits = values.dtype == np.bool_
     data = pa.py_buffer(np.packbits(values, bitorder="little") if bits else values)
     return pa.Array.from_buffers(kind, len(values), [validity, data], null_count=null_count)
+
+
+@functools.cache
+def _arrow_type(dtype: np.dtype[Any]) -> pa.DataType:
+    """The Arrow type of a numpy dtype (asked once per dtype: a column of every table)."""
+    return pa.from_numpy_dtype(dtype)
 
 
 def strings(items: list[str]) -> pa.Array:
