@@ -41,6 +41,8 @@ from vigateway.replay.frames import MAX_NS_SECONDS, FrameBatch
 
 Format = Literal["jsonl", "csv", "parquet"]
 _FLUSH_ROWS = 300000
+_WRITERS = 2
+"""Threads writing a dataset's tables (each message's file belongs to one)."""
 
 
 def _safe(name: str) -> str:
@@ -246,9 +248,15 @@ class TableWriter:
         self._common_metadata = common_metadata and kind == "parquet"
         self._writers: dict[str, Any] = {}
         self._schemas: dict[str, pa.Schema] = {}
-        # Files are written in a thread (pyarrow lets go of the GIL) while the next chunk is
-        # parsed and decoded; at most a few batches wait, so memory stays bounded.
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replay-write")
+        # Files are written in threads (pyarrow lets go of the GIL) while the next chunk is
+        # parsed and decoded; at most a few batches wait, so memory stays bounded. Each message
+        # belongs to one of two writer threads (its file is written in order by one thread),
+        # so that the last tables, written once the log is read, take two cores.
+        self._pools = [
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"replay-write-{k}")
+            for k in range(_WRITERS)
+        ]
+        self._owner: dict[str, int] = {}
         self._pending: deque[Future[None]] = deque()
         # Tables wait until some 300,000 rows are buffered, then go out together, written in the
         # writer thread: fewer row groups (their metadata stays in memory until the file closes).
@@ -265,10 +273,16 @@ class TableWriter:
             self._flush()
 
     def _flush(self) -> None:
-        while len(self._pending) > 1:
+        while len(self._pending) > _WRITERS:
             self._pending.popleft().result()
         tables, self._buffered, self._buffered_rows = self._buffered, {}, 0
-        self._pending.append(self._pool.submit(self._append_all, tables))
+        shares: list[dict[str, list[pa.Table]]] = [{} for _ in self._pools]
+        for message, parts in tables.items():
+            owner = self._owner.setdefault(message, len(self._owner) % len(self._pools))
+            shares[owner][message] = parts
+        for pool, share in zip(self._pools, shares, strict=True):
+            if share:
+                self._pending.append(pool.submit(self._append_all, share))
 
     def _append_all(self, tables: dict[str, list[pa.Table]]) -> None:
         for message, parts in tables.items():
@@ -309,7 +323,8 @@ class TableWriter:
         except BaseException:
             self.abort()
             raise
-        self._pool.shutdown()
+        for pool in self._pools:
+            pool.shutdown()
         failed: list[str] = []
         for message, writer in self._writers.items():
             try:
@@ -331,7 +346,8 @@ class TableWriter:
         """Give up after an error: every table is unfinished, none is left behind."""
         for future in self._pending:
             future.cancel()
-        self._pool.shutdown(wait=True)
+        for pool in self._pools:
+            pool.shutdown(wait=True)
         for message, writer in self._writers.items():
             with contextlib.suppress(Exception):
                 writer.close()
