@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
-import operator
 import os
 import re
 import sys
@@ -32,6 +31,7 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
@@ -67,38 +67,48 @@ class JsonlWriter:
     def write(self, batch: FrameBatch, decoded: list[Decoded]) -> None:
         """The frames of one batch, in log order.
 
-        Each message's rows are formatted from a template (one per set of signals present),
-        every value encoded once by msgspec for its whole column: the bytes a dict per row
-        encoded by msgspec would give, without the dict.
+        Column by column, in Arrow's compute kernels: every value is encoded once by msgspec
+        for its whole column (the list's text is the column's values), and each set of signals
+        present joins its columns and the literal text around them element by element. The
+        bytes a dict per row encoded by msgspec would give, without the dict or a Python loop
+        per row.
         """
+        parts: list[pa.Array] = []
         rows: list[npt.NDArray[np.intp]] = []
-        lines: list[bytes] = []
-        channels = [self._encoder.encode(c) for c in batch.channels]
+        channels = _binaries([self._encoder.encode(c) + b"," for c in batch.channels])
         for d in decoded:
-            t = self._encoded(batch.t[d.rows].tolist())
-            ch = [channels[c] for c in batch.channel[d.rows].tolist()]
-            fid = self._encoded(batch.arbitration_id[d.rows].tolist())
+            if not len(d.rows):
+                continue
+            t = self._with_commas(batch.t[d.rows].tolist())
+            ch = channels.take(from_numpy(batch.channel[d.rows].astype(np.int32, copy=False)))
+            fid = self._with_commas(batch.arbitration_id[d.rows].tolist())
             names = list(d.columns)
-            values = [self._encoded(_json_values(d.columns[n])) for n in names]
-            head = b'{"t":%b,"channel":%b,"id":%b,"message":' + _literal(
-                self._encoder.encode(d.message)
-            )
-            keys = [_literal(self._encoder.encode(n)) + b":" for n in names]
+            values = [self._with_commas(_json_values(d.columns[n])) for n in names]
+            head = b',"message":' + self._encoder.encode(d.message) + b',"signals":{'
+            keys = [self._encoder.encode(n) + b":" for n in names]
             for picked, shown in _patterns(d, names):
-                fields = b",".join(keys[k] + b"%b" for k in shown)
-                template = head + b',"signals":{' + fields + b"}}\n"
                 columns = [t, ch, fid, *(values[k] for k in shown)]
-                if picked is None:
-                    lines.extend(template % row for row in zip(*columns, strict=True))
-                    rows.append(d.rows)
+                if picked is not None:
+                    at = from_numpy(picked)
+                    columns = [c.take(at) for c in columns]
+                pieces: list[Any] = [b'{"t":', columns[0], b'"channel":', columns[1], b'"id":']
+                fields = [
+                    item for k, c in zip(shown, columns[3:], strict=True) for item in (keys[k], c)
+                ]
+                if fields:
+                    fields[-1] = pc.binary_slice(fields[-1], 0, -1)  # no comma after the last
+                    pieces += [pc.binary_slice(columns[2], 0, -1), head, *fields, b"}}\n"]
                 else:
-                    at = picked.tolist()
-                    lines.extend(template % tuple(c[i] for c in columns) for i in at)
-                    rows.append(d.rows[picked])
-        if not lines:
+                    pieces += [pc.binary_slice(columns[2], 0, -1), head, b"}}\n"]
+                texts = [_large(p) if isinstance(p, bytes) else p for p in [*pieces, b""]]
+                parts.append(pc.binary_join_element_wise(*texts))
+                rows.append(d.rows if picked is None else d.rows[picked])
+        if not parts:
             return
-        order = np.argsort(np.concatenate(rows), kind="stable").tolist()
-        text = b"".join(operator.itemgetter(*order)(lines) if len(order) > 1 else lines)
+        order = np.argsort(np.concatenate(rows), kind="stable")
+        lines = pa.concat_arrays(parts).take(from_numpy(order))
+        offsets = np.frombuffer(lines.buffers()[1], np.int64, len(lines) + 1, lines.offset * 8)
+        text = memoryview(lines.buffers()[2])[offsets[0] : offsets[-1]]
         self._wait()
         self._pending = self._pool.submit(self._file.write, text)
 
@@ -112,18 +122,23 @@ class JsonlWriter:
         except OSError as err:
             raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
 
-    def _encoded(self, values: list[Any]) -> list[bytes]:
-        """Each value as JSON, the whole list encoded at once.
+    def _with_commas(self, values: list[Any]) -> pa.Array:
+        """Each value as JSON and a comma: Arrow (large) binary values over the encoder's bytes.
 
-        Split at the commas: a value with a comma of its own (none of a decoder's numbers,
-        nulls and "inf" strings has one) is encoded alone instead.
+        The whole list encoded at once, its closing bracket made the last value's comma, the
+        values cut at the commas: a value with a comma of its own (none of a decoder's
+        numbers, nulls and "inf" strings has one) is encoded alone instead.
         """
-        if not values:
-            return []
-        parts = self._encoder.encode(values)[1:-1].split(b",")
-        if len(parts) != len(values):
-            return [self._encoder.encode(v) for v in values]
-        return parts
+        encoded = bytearray(self._encoder.encode(values))
+        encoded[-1] = ord(",")
+        commas = np.flatnonzero(np.frombuffer(encoded, np.uint8) == ord(","))
+        if len(commas) != len(values) or not values:
+            return _binaries([self._encoder.encode(v) + b"," for v in values])
+        offsets = np.empty(len(values) + 1, np.int64)
+        offsets[0] = 1
+        offsets[1:] = commas + 1
+        buffers = [None, pa.py_buffer(offsets), pa.py_buffer(encoded)]
+        return pa.Array.from_buffers(pa.large_binary(), len(values), buffers)
 
     def close(self) -> None:
         """Flush (and close a file); a failure is an OutputError."""
@@ -186,11 +201,6 @@ def timestamps(t: np.ndarray[Any, Any], t_ns: np.ndarray[Any, Any] | None) -> pa
 def table_path(out: Path, message: str, part: str, kind: str) -> Path:
     """Where a message's part of the dataset goes."""
     return out / f"message={_safe(message)}" / f"{part}.{kind}"
-
-
-def _literal(text: bytes) -> bytes:
-    """Bytes for a %-template, as they are."""
-    return text.replace(b"%", b"%%")
 
 
 def _patterns(d: Decoded, names: list[str]) -> list[tuple[npt.NDArray[np.intp] | None, list[int]]]:
@@ -433,6 +443,23 @@ def from_numpy(
 def _arrow_type(dtype: np.dtype[Any]) -> pa.DataType:
     """The Arrow type of a numpy dtype (asked once per dtype: a column of every table)."""
     return pa.from_numpy_dtype(dtype)
+
+
+def _large(text: bytes) -> pa.Scalar:
+    """Literal text between the columns of a JSON line (of the columns' type)."""
+    return pa.scalar(text, pa.large_binary())
+
+
+def _binaries(items: list[bytes]) -> pa.Array:
+    """Bytes values as an Arrow array (from buffers, as :func:`from_numpy`).
+
+    64-bit offsets: the rows of a batch joined from them may pass 2 GB (many long-named
+    signals a frame).
+    """
+    offsets = np.zeros(len(items) + 1, np.int64)
+    np.cumsum([len(e) for e in items], out=offsets[1:])
+    buffers = [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(items))]
+    return pa.Array.from_buffers(pa.large_binary(), len(items), buffers)
 
 
 def strings(items: list[str]) -> pa.Array:
