@@ -153,12 +153,15 @@ def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
     command line's wall time, interpreter start and DBC load included, is given beside.
     """
     db = cantools.database.load_file(str(db_path), strict=False)
-    runs = 3 if frames < 200_000 else 1  # short logs: the best of three (a noisy machine)
+    # The best of three, of two for the naive pipeline on a long log (18 s a run): a second
+    # of ours on a shared machine is the one a hiccup spoils, the first run of a process is
+    # cold (its pages and pools); a long naive run averages the hiccups out.
+    runs, naive_runs = 3, 3 if frames < 200_000 else 2
     ours_pq = best(runs, lambda: decode_logs(read_candump(log), db, "parquet", fresh(tmp)))
     ours_jl = best(runs, lambda: decode_logs(read_candump(log), db, "jsonl", tmp / "ours.jsonl"))
     cli_pq, _ = ours(log, db_path, fresh(tmp), "parquet")
-    naive_pq = best(runs, lambda: naive_parquet(log, db, fresh(tmp)))
-    naive_jl = best(runs, lambda: naive_jsonl(log, db, tmp / "naive.jsonl"))
+    naive_pq = best(naive_runs, lambda: naive_parquet(log, db, fresh(tmp)))
+    naive_jl = best(naive_runs, lambda: naive_jsonl(log, db, tmp / "naive.jsonl"))
     read_lines = timed(lambda: sum(1 for _ in log.open("rb")))
     print(f"  {log.name}: {frames:,} frames, DBC {db_path.name}")
     print(f"    naive -> parquet {frames / naive_pq:12,.0f} frames/s")
