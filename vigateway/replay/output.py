@@ -31,7 +31,6 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
@@ -73,6 +72,8 @@ class JsonlWriter:
         bytes a dict per row encoded by msgspec would give, without the dict or a Python loop
         per row.
         """
+        import pyarrow.compute as pc  # noqa: PLC0415 (57 ms of import: JSONL's alone)
+
         parts: list[pa.Array] = []
         rows: list[npt.NDArray[np.intp]] = []
         channels = _binaries([self._encoder.encode(c) + b"," for c in batch.channels])
