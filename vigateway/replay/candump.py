@@ -230,7 +230,7 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
             # than the character-by-character gathers it replaced), then column by column.
             rows_at = as_strided(a, (len(a) - width + 1, width), (1, 1), writeable=False)
             m = np.ascontiguousarray(rows_at[starts[rows]].T)
-        v = _hex_values(m)
+        v = _digit_values(m, template)
         ok = _shape_ok(m, v, template)
         r = rows[ok]
         if not ok.all():
@@ -284,13 +284,21 @@ def _template_of(
     return None
 
 
-def _hex_values(m: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
-    """The hex value of every character, 255 for one that is not a hex digit.
+def _digit_values(m: npt.NDArray[np.uint8], tp: _Template) -> npt.NDArray[np.uint8]:
+    """The value of every digit of the template's numbers (10 or more: not a digit there).
 
-    A table lookup: 2.4 times faster here than the arithmetic on whole arrays it replaced.
+    The timestamp's decimal digits by a subtraction (what is not ``0``-``9`` wraps to 10 or
+    more), the id's and the data's hex digits by a table lookup (255: not a hex digit; 2.4
+    times faster here than arithmetic on whole arrays). The other positions (the channel,
+    the separators) are left unset: nothing reads a value there.
     """
-    out: npt.NDArray[np.uint8] = np.take(_HEX, m)
-    return out
+    v = np.empty_like(m)
+    np.subtract(m[1 : tp.rp], ord("0"), out=v[1 : tp.rp])  # the dot too: never read
+    np.take(_HEX, m[tp.sp2 + 1 : tp.hsh], out=v[tp.sp2 + 1 : tp.hsh])
+    d0, d1 = tp.data
+    if d1 > d0:
+        np.take(_HEX, m[d0:d1], out=v[d0:d1])
+    return v
 
 
 def _shape_ok(
