@@ -108,7 +108,8 @@ def for_vcan0(step: str, config: Path) -> str:
         # README puts it and point its scripts at it.
         return (
             f"cp -a {VENV} /opt/vigateway && "
-            "sed -i '1s|^#!.*python.*$|#!/opt/vigateway/bin/python|' /opt/vigateway/bin/*"
+            "find /opt/vigateway/bin -maxdepth 1 -type f -exec "  # the scripts, not the links
+            "sed -i '1s|^#!.*python.*$|#!/opt/vigateway/bin/python|' {} +"
         )
     step = step.replace("configs/raptor.toml", str(config))
     step = step.replace(
