@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import math
 import uuid
 from pathlib import Path
+from struct import pack
 
 import can
 import pytest
 
 from vigateway.bus import ManagedBus
 from vigateway.errors import ConfigError
+from vigateway.messages import Gear
 from vigateway.platforms.dbc import GenericDbcPlatform
 from vigateway.platforms.interface import PlatformStatus
 from vigateway.platforms.mapping import load_mapping
@@ -428,3 +431,90 @@ def test_control_kinds_only_on_control_messages(tmp_path: Path) -> None:
     text = GOOD.replace('command = "state"', 'command = "state"\ncontrol_kinds = ["basic"]')
     with pytest.raises(ConfigError, match=r"tx\[1\].control_kinds: only control messages"):
         load_mapping(write(tmp_path, text))
+
+
+FLOAT_DBC = """VERSION ""
+
+NS_ :
+
+BS_:
+
+BU_: VGW VEH
+
+BO_ 256 VGW_ControlCmd: 8 VGW
+ SG_ AccelCmd : 0|16@1- (0.01,0) [-10|10] "" VEH
+
+BO_ 512 VEH_Odometry: 8 VEH
+ SG_ VelocityMps : 0|32@1- (1,0) [-100|100] "m/s" VGW
+ SG_ Counter : 32|32@1- (1,0) [0|15] "" VGW
+
+BO_ 513 VEH_State: 8 VEH
+ SG_ Fuel : 0|32@1- (1,0) [0|100] "%" VGW
+ SG_ Gear : 32|32@1- (1,0) [0|5] "" VGW
+
+SIG_VALTYPE_ 512 VelocityMps : 1;
+SIG_VALTYPE_ 512 Counter : 1;
+SIG_VALTYPE_ 513 Fuel : 1;
+SIG_VALTYPE_ 513 Gear : 1;
+"""
+
+
+def test_a_float_signals_nan_or_infinity_is_unknown_not_a_crash(tmp_path: Path) -> None:
+    """IEEE float signals: NaN or infinity in a code, the fuel level or a counter is no value.
+
+    A state field keeps its last value (counted ``unknown_<field>``), a counter that is no
+    number refuses its frame (and the next counter is still the one expected), a measurement
+    passes as it is.
+    """
+    (tmp_path / "f.dbc").write_text(FLOAT_DBC)
+    mapping = write(
+        tmp_path,
+        f'''
+[platform]
+name = "floats"
+dbc = "{(tmp_path / "f.dbc").as_posix()}"
+
+[[tx]]
+message = "VGW_ControlCmd"
+command = "control"
+cycle_ms = 20
+signals.AccelCmd = "accel_mps2"
+
+[[rx]]
+message = "VEH_Odometry"
+cycle_ms = 20
+counter = "Counter"
+signals.VelocityMps = "odometry.velocity_mps"
+
+[[rx]]
+message = "VEH_State"
+cycle_ms = 100
+signals.Fuel = "state.fuel"
+signals.Gear = "state.gear"
+''',
+    )
+    channel = f"floats-{uuid.uuid4().hex}"
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        platform = GenericDbcPlatform.create(ManagedBus(lambda: bus), mapping=mapping)
+
+        def frame(ident: int, a: float, b: float) -> can.Message:
+            return can.Message(arbitration_id=ident, is_extended_id=False, data=pack("<ff", a, b))
+
+        assert platform.update(frame(0x201, 40.0, 1.0), 1) is PlatformStatus.OK
+        for fuel, gear in ((math.nan, 1.0), (40.0, math.inf), (-math.inf, math.nan)):
+            assert platform.update(frame(0x201, fuel, gear), 2) is PlatformStatus.OK
+            state = platform.state_report
+            assert state is not None
+            assert (state.value.fuel, state.value.gear) == (40, Gear.DRIVE)
+        assert platform.counters["unknown_state.fuel"] == 2
+        assert platform.counters["unknown_state.gear"] == 2
+        assert platform.update(frame(0x200, 3.0, 0.0), 3) is PlatformStatus.OK
+        assert platform.update(frame(0x200, 4.0, math.nan), 4) is PlatformStatus.INVALID
+        assert platform.counters["bad_counter"] == 1
+        assert platform.update(frame(0x200, math.inf, 1.0), 5) is PlatformStatus.OK
+        odometry = platform.odometry
+        assert odometry is not None
+        assert odometry.value.velocity_mps == math.inf  # a measurement: judged downstream
+    finally:
+        bus.shutdown()

@@ -392,9 +392,25 @@ class DbcPlatform(PlatformInterface):
         if rx.too_fast(now_ns):
             self._counts[f"rate_high_{rx.codec.name}"] += 1  # a second sender, or a faulty ECU
         rx.last_ok_ns = now_ns
-        self._fields.update(decoded.values)
-        self._publish(rx.codec, decoded.values, now_ns)
+        values = self._known(decoded.values)
+        self._fields.update(values)
+        self._publish(rx.codec, values, now_ns)
         return PlatformStatus.OK
+
+    def _known(self, values: dict[str, float]) -> dict[str, float]:
+        """The values of a frame that are known.
+
+        A code, flag, fuel level, DBW or fault bit that is not a number (an unnamed on/off
+        code, a float signal's NaN or infinity) keeps its last value, counted as
+        ``unknown_<field>``. Measurements (odometry, extras) pass as they are.
+        """
+        out = {}
+        for target, value in values.items():
+            if not math.isfinite(value) and not target.startswith(("odometry.", "extra.")):
+                self._counts[f"unknown_{target}"] += 1
+                continue
+            out[target] = value
+        return out
 
     def _check(self, rx: _Rx, frame: can.Message) -> DecodedFrame | None:
         """The decoded frame, or None (counted) when its length, checksum or counter is wrong."""
@@ -475,13 +491,8 @@ class DbcPlatform(PlatformInterface):
         return ReportedMode.AUTONOMOUS if engaged else ReportedMode.MANUAL
 
     def _flag(self, target: str) -> bool:
-        """An on/off state; an unknown code keeps the last reported state (counted)."""
-        value = self._fields.get(target, 0.0)
-        if math.isnan(value):
-            self._counts[f"unknown_{target}"] += 1
-            last = self._state.value if self._state is not None else None
-            return bool(getattr(last, target.split(".")[1], False))
-        return bool(round(value))
+        """An on/off state (an unknown code kept the last: :meth:`_known`)."""
+        return bool(round(self._fields.get(target, 0.0)))
 
     def _enum(self, target: str, default: int) -> int:
         value = self._fields.get(target)

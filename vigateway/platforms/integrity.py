@@ -125,7 +125,12 @@ class CounterCheck:
         self._expected: int | None = None
 
     def check(self, value: int) -> bool:
-        """Take one received counter value; return whether it was the expected one."""
+        """Take one received counter value; return whether it was the expected one.
+
+        A negative value is no counter value: refused, and the next is still the one expected.
+        """
+        if value < 0:
+            return False
         ok = self._expected is None or value == self._expected
         self._expected = (value + 1) % self._modulus
         return ok

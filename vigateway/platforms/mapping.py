@@ -380,6 +380,15 @@ def physical_range(signal: Signal) -> tuple[float, float]:
     return lo, hi
 
 
+def _whole(value: float) -> int:
+    """A counter's or checksum's received value.
+
+    -1 for a float signal's NaN or infinity: no counter or checksum is negative, the frame is
+    refused.
+    """
+    return round(value) if math.isfinite(value) else -1
+
+
 def _signal_bits(signal: Signal) -> list[int]:
     """The frame bit positions of ``signal``, least significant first."""
     bits = []
@@ -573,16 +582,20 @@ class MessageCodec:
         for b in self.bindings:
             if b.signal.name not in raw or b.sign is not None:
                 continue  # a limit picked by the field's sign is not the field
-            value = b.conversion.from_physical(raw[b.signal.name])
+            physical, conversion = raw[b.signal.name], b.conversion
+            if conversion.names is not None and not math.isfinite(physical):
+                value = math.nan  # a float signal's NaN or infinity names no code: unknown
+            else:
+                value = conversion.from_physical(physical)
             if b.conversion.codes is not None and b.target in values:
                 # One enum field in several signals (low and high beam): the highest wins.
                 value = max(value, values[b.target])
             values[b.target] = value
         enable = bool(raw[self.enable_signal]) if self.enable_signal else None
-        counter = round(raw[self.counter_signal]) if self.counter_signal else None
+        counter = _whole(raw[self.counter_signal]) if self.counter_signal else None
         ok = True
         if self.checksum_signal and self.checksum_kind is not ChecksumKind.NONE:
-            ok = round(raw[self.checksum_signal]) == self.checksum(data)
+            ok = _whole(raw[self.checksum_signal]) == self.checksum(data)
         return DecodedFrame(values, enable, counter, ok)
 
 
