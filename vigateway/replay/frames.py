@@ -14,10 +14,10 @@ if TYPE_CHECKING:
 
 Array = npt.NDArray[Any]
 RX, TX = 1, 2
+"""Direction codes (0: not in the log)."""
 MAX_NS_SECONDS = 9_223_372_035
 """The last whole second whose nanoseconds fit an int64 (April 2262; back to 1677): Parquet's
 TIMESTAMP."""
-"""Direction codes (0: not in the log)."""
 
 
 @dataclass
