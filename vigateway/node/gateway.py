@@ -528,7 +528,7 @@ class Gateway:
             self.guard.error_frame(frame, now_ns)
             return
         engaged = self.platform.engaged
-        confirmed = getattr(self.platform, "dbw_state", DbwState.ENABLED) is DbwState.ENABLED
+        confirmed = self.platform.dbw_state is DbwState.ENABLED
         if self.platform.update(frame, now_ns) is PlatformStatus.FOREIGN:
             self.guard.foreign_frame(frame, now_ns)
         if engaged and not self.platform.engaged:

@@ -30,6 +30,7 @@ from vigateway.messages import (
     VehicleStateReport,
     ViFeature,
 )
+from vigateway.safety import DbwState
 
 T = TypeVar("T")
 
@@ -146,6 +147,11 @@ class PlatformInterface(ABC):
     @abstractmethod
     def engaged(self) -> bool:
         """Whether control frames (not disengaged frames) are being sent."""
+
+    @property
+    @abstractmethod
+    def dbw_state(self) -> DbwState:
+        """Where the enable handshake with the vehicle is (ENABLED: it reported itself engaged)."""
 
     @property
     @abstractmethod
