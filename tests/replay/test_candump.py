@@ -6,8 +6,10 @@ from pathlib import Path
 
 import can
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from vigateway.replay.candump import parse_chunk, read_candump
+from vigateway.replay.candump import _parse_line, parse_chunk, read_candump
 from vigateway.replay.frames import RX, TX, BadLine
 
 LINES = [
@@ -194,3 +196,76 @@ def test_a_timestamp_past_the_nanosecond_range_is_refused_with_its_line(stamp: s
     batch, _ = parse_chunk(b"(9223372035.999999) can0 123#01\n", 1, print)
     assert batch.t_ns is not None
     assert batch.t_ns.tolist() == [9_223_372_035_999_999_000]
+
+
+_NOISE = list(b"0123456789abcdefABCDEFgG#R_T.() \t:/@`\x00\x7f\x80\xff")
+
+
+@st.composite
+def _shape(draw: st.DrawFn) -> tuple[bool, int, bytes, bool, int, bytes]:
+    """The widths of a line's fields: lines of one shape and length share a template."""
+    return (
+        draw(st.booleans()),  # a timestamp of any size, or of today's
+        draw(st.sampled_from([1, 3, 6, 6, 9, 10])),
+        draw(st.sampled_from([b"can0", b"vcan1", b"x", b"can_long_name0"])),
+        draw(st.booleans()),
+        draw(st.integers(0, 8)),
+        draw(st.sampled_from([b"", b"", b" R", b" T"])),
+    )
+
+
+@st.composite
+def _near_lines(draw: st.DrawFn) -> list[bytes]:
+    """candump lines of a few shapes, some with one character changed."""
+    shapes = draw(st.lists(_shape(), min_size=1, max_size=3))
+    lines = []
+    for _ in range(draw(st.integers(1, 40))):
+        any_time, frac_digits, channel, extended, size, flag = draw(st.sampled_from(shapes))
+        whole = draw(st.integers(0, 10**12)) if any_time else 1733000000
+        frac = draw(st.integers(0, 10**frac_digits - 1))
+        ident = draw(st.integers(0, 0x1FFFFFFF if extended else 0x7FF))
+        ident_text = f"{ident:08X}" if extended else f"{ident:03X}"
+        if draw(st.booleans()):
+            ident_text = ident_text.lower()
+        data = draw(st.binary(min_size=size, max_size=size))
+        line = b"(%d.%0*d) %s %s#%s%s" % (
+            whole,
+            frac_digits,
+            frac,
+            channel,
+            ident_text.encode(),
+            data.hex().encode(),
+            flag,
+        )
+        if draw(st.integers(0, 3)) == 0:  # one character changed
+            at = draw(st.integers(0, len(line) - 1))
+            line = line[:at] + bytes([draw(st.sampled_from(_NOISE))]) + line[at + 1 :]
+        lines.append(line.replace(b"\n", b" "))
+    return lines
+
+
+@given(_near_lines())
+@settings(max_examples=500)
+def test_the_column_parse_equals_the_line_by_line_one(lines: list[bytes]) -> None:
+    """Every line of a chunk is what the regular-expression path makes of it alone."""
+    bad: list[BadLine] = []
+    batch, n = parse_chunk(b"\n".join(lines) + b"\n", 1, bad.append)
+    assert n == len(lines)
+    refused = {b.line for b in bad}
+    got = {int(batch.line[i]): i for i in range(len(batch))}
+    for k, line in enumerate(lines, start=1):
+        want = _parse_line(line)
+        if isinstance(want, str):
+            assert (k in refused, k in got) == (True, False), line
+            continue
+        assert (k in refused, k in got) == (False, True), line
+        i = got[k]
+        t, channel, ident, extended, remote, error, fd, data, direction, ns = want
+        assert (batch.t[i], batch.channels[batch.channel[i]]) == (t, channel), line
+        assert batch.t_ns is not None
+        assert batch.t_ns[i] == ns, line
+        assert int(batch.arbitration_id[i]) == ident, line
+        flags = (batch.is_extended[i], batch.is_remote[i], batch.is_error[i], batch.is_fd[i])
+        assert tuple(map(bool, flags)) == (extended, remote, error, fd), line
+        assert bytes(batch.data[i, : batch.length[i]]) == data, line
+        assert int(batch.direction[i]) == direction, line
