@@ -16,6 +16,7 @@ make an integer that is divided once by a power of ten, the same correctly round
 
 from __future__ import annotations
 
+import binascii
 import gzip
 import re
 from collections.abc import Callable, Iterator
@@ -222,22 +223,25 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
         template = _template_of(buf, starts, ends, rows)
         if template is None:
             continue
-        if len(rows) == n and n * (width + 1) == len(a) and (nl == starts + width).all():
-            m = np.ascontiguousarray(a.reshape(n, width + 1)[:, :width].T)  # all lines alike
-        else:
-            # Every line of the group at once, through a view of the chunk whose row k is the
-            # ``width`` bytes from offset k (one gather of whole rows, 3.4 times faster here
-            # than the character-by-character gathers it replaced), then column by column.
-            rows_at = as_strided(a, (len(a) - width + 1, width), (1, 1), writeable=False)
-            m = np.ascontiguousarray(rows_at[starts[rows]].T)
-        v = _digit_values(m, template)
-        ok = _shape_ok(m, v, template)
+        # Every line of the group at once, through a view of the chunk whose row k is the
+        # ``width`` bytes from offset k (one gather of whole rows, 3.4 times faster here than
+        # the character-by-character gathers it replaced).
+        rows_at = as_strided(a, (len(a) - width + 1, width), (1, 1), writeable=False)
+        g = rows_at[starts[rows]]
+        hexed = _hex_fields(g, template)
+        # The fields before the id column by column (all of them where the hex was not read).
+        m = np.ascontiguousarray((g if hexed is None else g[:, : template.hsh + 1]).T)
+        v = _digit_values(m, template, hexed is None)
+        ok = _shape_ok(m, v, g, template, hexed is None)
         r = rows[ok]
         if not ok.all():
-            m, v = m[:, ok], v[:, ok]
+            m, v, g = m[:, ok], v[:, ok], g[ok]
+            if hexed is not None:
+                hexed = hexed[0][ok], hexed[1][ok]
         parsed = _fill(
-            m, v, r, template, (t, t_ns), ident, data, length, eight, direction, channel, names
-        )
+            m, v, g, hexed, r, template, (t, t_ns), ident, data, length, eight, direction,
+            channel, names,
+        )  # fmt: skip
         valid[r[parsed]] = True
     valid &= ~(~eight & (ident > 0x7FF))  # a 3-digit id above 0x7FF is not a frame
     valid &= (ident & _OVER_29_BITS) == 0  # nor one with bits above the error flag (slow path)
@@ -284,30 +288,59 @@ def _template_of(
     return None
 
 
-def _digit_values(m: npt.NDArray[np.uint8], tp: _Template) -> npt.NDArray[np.uint8]:
+def _hex_fields(
+    g: npt.NDArray[np.uint8], tp: _Template
+) -> tuple[npt.NDArray[np.uint64], npt.NDArray[np.uint8]] | None:
+    """The id and the data of every line of a group (``g``: a line a row), in C.
+
+    ``binascii.unhexlify`` of the group's id columns and of its data columns: a call each for
+    all the lines, checking every character. None when a line has something else there (then
+    the group's lines are checked one by one, digit by digit).
+    """
+    k = g.shape[0]
+    digits = tp.hsh - tp.sp2 - 1
+    text = np.full((k, digits + digits % 2), ord("0"), np.uint8)  # an even count: "0" first
+    text[:, digits % 2 :] = g[:, tp.sp2 + 1 : tp.hsh]
+    d0, d1 = tp.data
+    try:
+        ident = binascii.unhexlify(text.data)
+        data = binascii.unhexlify(np.ascontiguousarray(g[:, d0:d1]).data) if d1 > d0 else b""
+    except binascii.Error:
+        return None
+    value = np.frombuffer(ident, ">u2" if digits == 3 else ">u4").astype(np.uint64)
+    return value, np.frombuffer(data, np.uint8).reshape(k, (d1 - d0) // 2)
+
+
+def _digit_values(m: npt.NDArray[np.uint8], tp: _Template, hex_too: bool) -> npt.NDArray[np.uint8]:
     """The value of every digit of the template's numbers (10 or more: not a digit there).
 
     The timestamp's decimal digits by a subtraction (what is not ``0``-``9`` wraps to 10 or
-    more), the id's and the data's hex digits by a table lookup (255: not a hex digit; 2.4
-    times faster here than arithmetic on whole arrays). The other positions (the channel,
-    the separators) are left unset: nothing reads a value there.
+    more); ``hex_too``: the id's and the data's hex digits by a table lookup (255: not a hex
+    digit). The other positions (the channel, the separators) are left unset: nothing reads a
+    value there.
     """
     v = np.empty_like(m)
     np.subtract(m[1 : tp.rp], ord("0"), out=v[1 : tp.rp])  # the dot too: never read
-    np.take(_HEX, m[tp.sp2 + 1 : tp.hsh], out=v[tp.sp2 + 1 : tp.hsh])
-    d0, d1 = tp.data
-    if d1 > d0:
-        np.take(_HEX, m[d0:d1], out=v[d0:d1])
+    if hex_too:
+        np.take(_HEX, m[tp.sp2 + 1 : tp.hsh], out=v[tp.sp2 + 1 : tp.hsh])
+        d0, d1 = tp.data
+        if d1 > d0:
+            np.take(_HEX, m[d0:d1], out=v[d0:d1])
     return v
 
 
 def _shape_ok(
-    m: npt.NDArray[np.uint8], v: npt.NDArray[np.uint8], tp: _Template
+    m: npt.NDArray[np.uint8],
+    v: npt.NDArray[np.uint8],
+    g: npt.NDArray[np.uint8],
+    tp: _Template,
+    hex_too: bool,
 ) -> npt.NDArray[np.bool_]:
     """Which lines of a group have the template's shape, every field well formed.
 
-    ``m`` holds the lines column by column (one row per character position), ``v`` the hex
-    value of every character (255: not a hex digit).
+    ``m`` holds the lines column by column (one row per character position), ``v`` the value
+    of every digit, ``g`` the lines as rows; ``hex_too``: the id and the data are checked here
+    (else they were read whole, every character checked).
     """
     ok: npt.NDArray[np.bool_] = (
         (m[0] == ord("(")) & (m[tp.dot] == ord(".")) & (m[tp.rp] == ord(")"))
@@ -316,25 +349,33 @@ def _shape_ok(
     ok &= v[1 : tp.dot].max(axis=0) < 10
     ok &= v[tp.dot + 1 : tp.rp].max(axis=0) < 10
     ok &= m[tp.sp1 + 1 : tp.sp2].min(axis=0) > 32
-    ok &= v[tp.sp2 + 1 : tp.hsh].max(axis=0) < 16
     d0, d1 = tp.data
-    if d1 > d0:
-        ok &= v[d0:d1].max(axis=0) < 16
+    if hex_too:
+        ok &= v[tp.sp2 + 1 : tp.hsh].max(axis=0) < 16
+        if d1 > d0:
+            ok &= v[d0:d1].max(axis=0) < 16
     if tp.flag:
-        last = m[tp.length - 1]
-        ok &= (m[d1] == 32) & ((last == ord("R")) | (last == ord("T")))
+        last = g[:, tp.length - 1]
+        ok &= (g[:, d1] == 32) & ((last == ord("R")) | (last == ord("T")))
     return ok
 
 
 def _number(v: npt.NDArray[np.uint8], base: int) -> npt.NDArray[np.float64]:
     """The digits (one row per position) of each line as a number: exact below 2**53."""
-    weights = float(base) ** np.arange(v.shape[0] - 1, -1, -1)
-    return weights @ v.astype(np.float64)
+    # Digit by digit, not a matrix product: numpy's BLAS would leave its threads spinning on
+    # the core the Parquet writers need (0.6 s of CPU in a million-frame decode).
+    out = np.zeros(v.shape[1], np.float64)
+    for row in v:
+        out *= base
+        out += row
+    return out
 
 
 def _fill(  # noqa: PLR0913, PLR0917 (the columns being filled)
     m: npt.NDArray[np.uint8],
     v: npt.NDArray[np.uint8],
+    g: npt.NDArray[np.uint8],
+    hexed: tuple[npt.NDArray[np.uint64], npt.NDArray[np.uint8]] | None,
     r: npt.NDArray[np.intp],
     tp: _Template,
     times: tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]],
@@ -363,19 +404,32 @@ def _fill(  # noqa: PLR0913, PLR0917 (the columns being filled)
     frac_ns = frac.astype(np.int64) * to_ns if fl <= 9 else frac.astype(np.int64) // 10 ** (fl - 9)
     t_ns[r] = whole.astype(np.int64) * 1_000_000_000 + frac_ns
     width = tp.hsh - tp.sp2 - 1
-    ident[r] = _number(v[tp.sp2 + 1 : tp.hsh], 16).astype(np.uint64)
     eight[r] = width == 8
     d0, d1 = tp.data
-    data[r, : (d1 - d0) // 2] = ((v[d0:d1:2] << 4) | v[d0 + 1 : d1 : 2]).T
+    if hexed is None:
+        ident[r] = _number(v[tp.sp2 + 1 : tp.hsh], 16).astype(np.uint64)
+        data[r, : (d1 - d0) // 2] = ((v[d0:d1:2] << 4) | v[d0 + 1 : d1 : 2]).T
+    else:
+        ident[r] = hexed[0]
+        size = (d1 - d0) // 2
+        if size:  # eight bytes a frame as one 64-bit word: a scatter of words, not of bytes
+            words = hexed[1] if size == 8 else np.zeros((len(r), 8), np.uint8)
+            if size < 8:
+                words[:, :size] = hexed[1]
+            data.view("<u8")[r, 0] = np.ascontiguousarray(words).view("<u8")[:, 0]
     length[r] = (d1 - d0) // 2
     if tp.flag:
-        direction[r] = np.where(m[tp.length - 1] == ord("R"), RX, TX)
+        direction[r] = np.where(g[:, tp.length - 1] == ord("R"), RX, TX)
     chars = m[tp.sp1 + 1 : tp.sp2]
     cw = chars.shape[0]
     if cw <= 8:  # a name in one integer: unique() on integers is fast
         packed = np.zeros((len(r), 8), np.uint8)
         packed[:, :cw] = chars.T
-        codes, inverse = np.unique(packed.view("<u8").ravel(), return_inverse=True)
+        keys = packed.view("<u8").ravel()
+        if (keys == keys[0]).all():  # one channel (most logs): no sort
+            codes, inverse = keys[:1], np.zeros(len(keys), np.intp)
+        else:
+            codes, inverse = np.unique(keys, return_inverse=True)
         found = [int(c).to_bytes(8, "little")[:cw] for c in codes]
     else:
         uniq, inverse = np.unique(chars.T, axis=0, return_inverse=True)
