@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
+import gzip
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vigateway.cli import main
 from vigateway.replay import decode_log
-from vigateway.replay.candump import LogError
-from vigateway.replay.fleet import expand_logs
+from vigateway.replay.candump import LogError, read_candump
+from vigateway.replay.fleet import _Joined, cut_logs, decode_fleet, expand_logs
+from vigateway.replay.frames import BadLine
 
 from .logs import vehicle_log
 
@@ -81,10 +88,92 @@ def test_jobs_make_the_same_dataset_as_one_process(
     assert _read(one).equals(_read(two))
 
 
-def test_jsonl_is_one_process(fleet: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["replay", "decode", *map(str, fleet), "--dbc", str(DBC), "--jobs", "2"]
-    assert main(argv) == 2
-    assert "--jobs: JSONL is written in log order, by one process" in capsys.readouterr().err
+def test_jsonl_in_processes_is_the_one_process_stream(fleet: list[Path], tmp_path: Path) -> None:
+    base = ["replay", "decode", *map(str, fleet), "--dbc", str(DBC), "--no-progress"]
+    one, two = tmp_path / "one.jsonl", tmp_path / "two.jsonl"
+    assert main([*base, "--out", str(one), "--jobs", "1"]) == 0
+    assert main([*base, "--out", str(two), "--jobs", "2"]) == 0
+    assert two.read_bytes() == one.read_bytes()  # in log order, byte for byte
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fleet", "one.jsonl", "two.jsonl"]
+    # To stdout (a pipe), as a user redirects it.
+    piped = subprocess.run(
+        [sys.executable, "-m", "vigateway", *base, "--jobs", "2"],
+        capture_output=True,
+        check=True,
+    )
+    assert piped.stdout == one.read_bytes()
+
+
+def _long_log(path: Path, lines: int, broken: int | None = None) -> None:
+    """A candump log of ``lines`` odometry frames (one of them ``broken``)."""
+    text = [
+        f"({1733000000 + k / 1000:.6f}) vcan0 200#{k % 65536:04X}000000000000" for k in range(lines)
+    ]
+    if broken is not None:
+        text[broken - 1] = "not a frame"
+    path.write_text("\n".join(text) + "\n")
+
+
+@given(st.lists(st.integers(0, 3000), max_size=6))
+@settings(max_examples=60)
+def test_spans_read_every_line_once_numbered_as_in_the_file(cuts: list[int]) -> None:
+    with tempfile.TemporaryDirectory() as name:
+        log = Path(name) / "x.log"
+        text = "".join(f"(1.{k:06d}) can0 123#{k % 256:02X}\n" for k in range(100))
+        log.write_text(text.replace("(1.000042) can0 123#2A", "broken"))
+        edges = sorted({0, *(c % (len(text) + 5) for c in cuts)})
+        spans = [(a, b) for a, b in zip(edges, [*edges[1:], None], strict=True)]
+        lines: list[int] = []
+        bad: list[BadLine] = []
+        for span in spans:
+            lines += [
+                int(x) for b in read_candump(log, on_bad=bad.append, span=span) for x in b.line
+            ]
+        assert lines == [k for k in range(1, 101) if k != 43]
+        assert [b.line for b in bad] == [43]
+
+
+def test_a_long_log_is_cut_into_spans_for_the_jobs(tmp_path: Path) -> None:
+    log, gz, other = tmp_path / "a.log", tmp_path / "b.log.gz", tmp_path / "c.log"
+    _long_log(log, 2000)
+    gz.write_bytes(gzip.compress(log.read_bytes()))
+    other.write_text("not a candump log\n" * 2000)
+    size = log.stat().st_size
+    assert cut_logs([log], 2, least=1000) == [(0, (0, size // 2)), (0, (size // 2, None))]
+    assert cut_logs([log], 1, least=1000) == [(0, (0, None))]
+    assert cut_logs([log], 2, least=size) == [(0, (0, None))]  # a span is at least that long
+    assert cut_logs([gz, other], 4, least=100) == [(0, (0, None)), (1, (0, None))]
+    assert cut_logs([log, log], 2, least=1000) == [(0, (0, None)), (1, (0, None))]
+
+
+@pytest.mark.parametrize("kind", ["parquet", "jsonl"])
+def test_spans_of_a_log_decode_as_the_whole_log(kind: str, tmp_path: Path) -> None:
+    log = tmp_path / "long.log"
+    _long_log(log, 3000, broken=2500)
+    results = {}
+    for name, span_bytes in (("whole", 1 << 30), ("spans", 20_000)):
+        out = tmp_path / (name if kind == "parquet" else f"{name}.jsonl")
+        results[name] = decode_fleet(
+            [log], str(DBC), out, kind, jobs=3, span_bytes=span_bytes, progress=False
+        )
+    whole, spans = results["whole"][0], results["spans"][0]
+    assert (spans.counts, spans.per_message, spans.bad) == (whole.counts, whole.per_message, 1)
+    if kind == "jsonl":
+        assert (tmp_path / "spans.jsonl").read_bytes() == (tmp_path / "whole.jsonl").read_bytes()
+        return
+    parts = sorted(p.name for p in (tmp_path / "spans" / "message=VEH_Odometry").iterdir())
+    assert parts == [f"part-{k:05d}.parquet" for k in range(3)]
+    assert _read(tmp_path / "spans").equals(_read(tmp_path / "whole"))
+
+
+def test_a_bad_line_in_a_later_span_is_named_by_its_line(tmp_path: Path) -> None:
+    log = tmp_path / "long.log"
+    _long_log(log, 3000, broken=2500)
+    with pytest.raises(LogError, match=rf"{log}:2500: not a candump line"):
+        decode_fleet(
+            [log], str(DBC), tmp_path / "out", "parquet", jobs=2, span_bytes=20_000,
+            strict=True, progress=False,
+        )  # fmt: skip
 
 
 def test_decode_log_is_one_table_in_log_order(fleet: list[Path], tmp_path: Path) -> None:
@@ -115,3 +204,19 @@ def test_dask_maps_decode_log_over_the_fleet_as_jobs_do(fleet: list[Path], tmp_p
     assert mapped.num_rows == jobs.num_rows
     for name in ("log", "frame_id", "t", "timestamp", "message", "VelocityMps"):
         assert mapped.column(name).to_pylist() == jobs.column(name).to_pylist(), name
+
+
+def test_jsonl_parts_are_appended_in_task_order_whatever_order_they_end(tmp_path: Path) -> None:
+    out = tmp_path / "out.jsonl"
+    with _Joined(out) as joined:
+        for k in range(3):
+            joined.part(k).write_bytes(b"%d\n" % k)
+        joined.done(2)
+        joined.done(1)
+        joined._file.flush()
+        assert out.read_bytes() == b""  # the first part is not done: nothing can go out yet
+        joined.done(0)
+        parts = joined.part(0).parent
+        assert sorted(parts.iterdir()) == []  # each removed once appended
+    assert out.read_bytes() == b"0\n1\n2\n"
+    assert not parts.exists()

@@ -21,7 +21,7 @@ import gzip
 import re
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Protocol
+from typing import BinaryIO, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -57,16 +57,24 @@ class LogError(VigatewayError):
 OnBad = Callable[[BadLine], None]
 
 
+Span = tuple[int, int | None]
+"""Bytes ``[start, stop)`` of a log (``None``: to its end). A span owns the lines that begin in
+it, so that the spans of one cutting, read apart, give every line once."""
+
+
 def read_candump(
     path: str | Path,
     *,
     on_bad: OnBad | None = None,
     on_progress: Callable[[int], None] | None = None,
     chunk_bytes: int = CHUNK_BYTES,
+    span: Span | None = None,
 ) -> Iterator[FrameBatch]:
     """The frames of a candump log, a chunk at a time (memory stays flat).
 
     ``on_progress`` hears how many bytes of the file (compressed, for .gz) each chunk took.
+    ``span``: only the lines that begin in these bytes of an uncompressed log, numbered as in
+    the whole file (one process's share of a long log).
     """
     p = Path(path)
     try:
@@ -74,28 +82,84 @@ def read_candump(
     except OSError as err:
         raise LogError(f"{p}: cannot read: {err.strerror or err}") from err
     try:
-        yield from _chunks(f, p, on_bad or (lambda bad: None), on_progress, chunk_bytes)
+        line_base, limit = 1, None
+        if span is not None and span != (0, None):
+            if isinstance(f, gzip.GzipFile):
+                raise LogError(f"{p}: a compressed log is read whole, not in spans")
+            start, stop = _line_start(f, span[0]), span[1]
+            if stop is not None:
+                limit = max(0, _line_start(f, stop) - start)
+            line_base += _newlines(f, start)
+            f.seek(start)
+        yield from _chunks(
+            f, p, on_bad or (lambda bad: None), on_progress, chunk_bytes, line_base, limit
+        )
     finally:
         f.close()
+
+
+def _line_start(f: BinaryIO, at: int) -> int:
+    """Where the first line beginning at or after byte ``at`` begins (the end: none does)."""
+    if at <= 0:
+        return 0
+    f.seek(at - 1)
+    while piece := f.read(1 << 16):
+        cut = piece.find(b"\n")
+        if cut >= 0:
+            return f.tell() - len(piece) + cut + 1
+    return f.tell()
+
+
+def _newlines(f: BinaryIO, end: int) -> int:
+    """How many lines end before byte ``end``."""
+    f.seek(0)
+    count = 0
+    while end > 0 and (piece := f.read(min(end, 1 << 22))):
+        count += piece.count(b"\n")
+        end -= len(piece)
+    return count
+
+
+def starts_as_candump(path: Path, head_bytes: int = 1 << 16) -> bool:
+    """Whether a log's first lines hold frames and no binary data.
+
+    Only such a log is cut into spans: any other is read whole, by one reader, which says
+    once what is wrong with its start.
+    """
+    try:
+        with path.open("rb") as f:
+            head = f.read(head_bytes)
+    except OSError:
+        return False
+    cut = head.rfind(b"\n")
+    if cut < 0 or b"\0" in head[:4096]:
+        return False
+    batch, _ = parse_chunk(head[: cut + 1], 1, lambda bad: None)
+    return len(batch) > 0
 
 
 class _Readable(Protocol):
     def read1(self, size: int = -1, /) -> bytes: ...
 
 
-def _chunks(
+def _chunks(  # noqa: PLR0913, PLR0917 (the reader's state)
     f: _Readable,
     path: Path,
     on_bad: OnBad,
     on_progress: Callable[[int], None] | None,
     chunk_bytes: int,
+    line_base: int = 1,
+    limit: int | None = None,
 ) -> Iterator[FrameBatch]:
     carry = b""
-    line_base = 1
-    first = True
+    # The checks of a file's start (binary data, not a candump log) belong to its first span.
+    first = line_base == 1
     damage: Exception | None = None
     while True:
-        block, damage = _read(f, chunk_bytes)
+        size = chunk_bytes if limit is None else min(chunk_bytes, limit)
+        block, damage = _read(f, size) if size else (b"", None)
+        if limit is not None:
+            limit -= len(block)
         final = not block or damage is not None
         if on_progress is not None and block:
             on_progress(len(block))

@@ -1,31 +1,40 @@
-"""Many logs: decoded in parallel processes into one dataset, or one log as one table.
+"""Many logs in parallel processes into one dataset or one JSONL stream; one log as one table.
 
-Folders and glob patterns name the logs. Each log is one task; a process decodes its logs one
-after the other, each into its own parts of the dataset (``message=NAME/part-<log>.parquet``),
-so memory per process is that of one log's decode, whatever the fleet's size. The bytes read
-come back to one progress bar, each log's counts to its line of the summary. The first error
-ends the run (the logs already decoded stay in the dataset). :func:`decode_log` is one log as
-one table, for engines that map a function over files (Dask, Spark).
+Folders and glob patterns name the logs. Each log is a task, or, when there are fewer logs than
+processes to keep busy, a long candump log is cut at line boundaries into spans, a task each.
+A process decodes its tasks one after the other, each into its own parts of the dataset
+(``message=NAME/part-<task>.parquet``, numbered in log order) or its own part of the JSONL
+(appended to the output in log order), so memory per process is that of one task's decode,
+whatever the fleet's size. The bytes read come back to one progress bar, each log's counts
+(its spans' summed) to its line of the summary. The first error ends the run (the logs already
+decoded stay in the output). :func:`decode_log` is one log as one table, for engines that map
+a function over files (Dask, Spark).
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import glob
+import importlib
 import multiprocessing
 import os
 import queue
+import shutil
+import stat
 import sys
+import tempfile
 from collections import Counter
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_EXCEPTION, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
+from vigateway.errors import OutputError
 from vigateway.files import load_dbc
-from vigateway.replay.candump import LogError
-from vigateway.replay.readers import CANDUMP, PYTHON_CAN
+from vigateway.replay.candump import CHUNK_BYTES, LogError, Span, starts_as_candump
+from vigateway.replay.readers import CANDUMP, PYTHON_CAN, is_candump
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -61,6 +70,38 @@ def expand_logs(args: Iterable[str]) -> list[Path]:
             matches = [path]
         found.extend(matches)
     return list(dict.fromkeys(found))
+
+
+def cut_logs(logs: list[Path], jobs: int, least: int = CHUNK_BYTES) -> list[tuple[int, Span]]:
+    """The tasks of a run: each log's index and the span of it a task reads, in log order.
+
+    A log is cut into as many spans as its share of all the bytes gives of the ``jobs``
+    processes, each span at least ``least`` bytes (a short span costs more than it gains): one
+    log and two processes, two spans; a fleet of like logs, a span each. Only an uncompressed
+    candump log in a regular file, whose start holds frames, is cut.
+    """
+    sizes = [_size(p) for p in logs]
+    total = sum(sizes)
+    tasks: list[tuple[int, Span]] = []
+    for i, (log, size) in enumerate(zip(logs, sizes, strict=True)):
+        spans = min(jobs, size // least, round(size * jobs / total)) if total else 1
+        if spans < 2 or not (is_candump(log) and log.suffix != ".gz" and starts_as_candump(log)):
+            tasks.append((i, (0, None)))
+            continue
+        cuts = [size * k // spans for k in range(spans)]
+        tasks.extend(
+            (i, (cut, None if k == spans - 1 else cuts[k + 1])) for k, cut in enumerate(cuts)
+        )
+    return tasks
+
+
+def _size(path: Path) -> int:
+    """A regular file's size; 0 for anything else (a FIFO, a device: never cut)."""
+    try:
+        st = path.stat()
+    except OSError:
+        return 0
+    return st.st_size if stat.S_ISREG(st.st_mode) else 0
 
 
 @functools.lru_cache(maxsize=4)
@@ -151,12 +192,13 @@ def _report(n: int) -> None:
 
 @dataclass(frozen=True)
 class _Task:
-    """One log's decode, as a worker process receives it."""
+    """One log's decode (or a span of it), as a worker process receives it."""
 
     index: int
     log: str
-    dbc: str
+    span: Span
     out: str
+    dbc: str
     kind: Format
     messages: set[str] | None
     signals: set[str] | None
@@ -169,7 +211,9 @@ def _decode_one(task: _Task) -> LogResult:
     from vigateway.replay.decode import decode_logs  # noqa: PLC0415
     from vigateway.replay.logs import Frames  # noqa: PLC0415
 
-    frames = Frames([task.log], strict=task.strict, progress=False, on_progress=_report)
+    frames = Frames(
+        [task.log], strict=task.strict, progress=False, on_progress=_report, span=task.span
+    )
     result = decode_logs(
         frames,
         _database(task.dbc),
@@ -187,7 +231,7 @@ def _decode_one(task: _Task) -> LogResult:
 def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
     logs: list[Path],
     dbc: str,
-    out: Path,
+    out: Path | None,
     kind: Format,
     *,
     jobs: int,
@@ -197,10 +241,15 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
     strict_length: bool = False,
     progress: bool = True,
     on_log: Callable[[LogResult], None] | None = None,
+    span_bytes: int = CHUNK_BYTES,
 ) -> list[LogResult]:
-    """Decode ``logs`` in ``jobs`` processes into one dataset under ``out``.
+    """Decode ``logs`` in ``jobs`` processes: one dataset under ``out`` (Parquet, CSV), or JSONL.
 
-    Returns each log's counts, in the order given; ``on_log`` hears each as it ends.
+    JSONL is one stream in log order (``out``: a file, None: stdout), as one process writes it:
+    each task writes its own part next to the output, and the parts are appended in order as
+    they are done (each removed once appended). Returns each log's counts, in the order given;
+    ``on_log`` hears each as it ends. ``span_bytes``: the least bytes of a span (see
+    :func:`cut_logs`).
     """
     from tqdm import tqdm  # noqa: PLC0415
 
@@ -208,18 +257,32 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
 
     context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
     sent: Any = context.Queue()
-    total = sum(p.stat().st_size for p in logs if p.exists())
+    total = sum(_size(p) for p in logs)
+    tasks = cut_logs(logs, jobs, span_bytes)
+    if context.get_start_method() == "fork":
+        # Loaded once, before the workers are forked: the DBC, the decoder and the writers'
+        # modules (pyarrow's import alone is a tenth of a second a worker would wait for).
+        _database(dbc)
+        importlib.import_module("vigateway.replay.decoder")
+        importlib.import_module("vigateway.replay.output")
+        if kind == "jsonl":
+            importlib.import_module("pyarrow.compute")
+    left = Counter(i for i, _ in tasks)
     results: dict[int, LogResult] = {}
-    with ProcessPoolExecutor(
-        jobs, mp_context=context, initializer=_worker_init, initargs=(sent,)
-    ) as pool:
-        futures: dict[Future[LogResult], int] = {
-            pool.submit(
-                _decode_one,
-                _Task(i, str(log), dbc, str(out), kind, messages, signals, strict, strict_length),
-            ): i
-            for i, log in enumerate(logs)
-        }
+    with contextlib.ExitStack() as stack:
+        joined = stack.enter_context(_Joined(out)) if kind == "jsonl" else None
+        if joined is None and out is None:
+            raise OutputError(f"--format {kind} writes a directory: give --out DIR")
+        workers, init = min(jobs, len(tasks)), (_worker_init, (sent,))
+        pool = stack.enter_context(
+            ProcessPoolExecutor(workers, mp_context=context, initializer=init[0], initargs=init[1])
+        )
+        options = (dbc, kind, messages, signals, strict, strict_length)
+        futures: dict[Future[LogResult], tuple[int, int]] = {}
+        for k, (i, span) in enumerate(tasks):
+            target = str(joined.part(k) if joined is not None else out)
+            task = _Task(k, str(logs[i]), span, target, *options)
+            futures[pool.submit(_decode_one, task)] = (k, i)
         bar = tqdm(total=total, unit="B", unit_scale=True, desc=f"{len(logs)} logs",
                    disable=not (progress and sys.stderr.isatty()), leave=False)  # fmt: skip
         pending = set(futures)
@@ -227,11 +290,15 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
             while pending:
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_EXCEPTION)
                 _drain(sent, bar.update)
-                for future in done:
+                for future in sorted(done, key=lambda f: futures[f][0]):
+                    k, i = futures[future]
                     result = future.result()  # the first error ends the run, here
-                    results[futures[future]] = result
-                    if on_log is not None:
-                        on_log(result)
+                    if joined is not None:
+                        joined.done(k)
+                    results[i] = _add(results[i], result) if i in results else result
+                    left[i] -= 1
+                    if not left[i] and on_log is not None:
+                        on_log(results[i])
         except BaseException:
             for future in pending:
                 future.cancel()
@@ -239,9 +306,73 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
         finally:
             _drain(sent, bar.update)
             bar.close()
-    if kind == "parquet":
+    if kind == "parquet" and out is not None:
         write_common_metadata(out)
     return [results[i] for i in range(len(logs))]
+
+
+class _Joined:
+    """One JSONL output from the tasks' parts, appended in task order as they are done."""
+
+    def __init__(self, out: Path | None) -> None:
+        self._out = out
+        self._name = str(out) if out is not None else "stdout"
+        self._next = 0
+        self._done: set[int] = set()
+        self._stack = contextlib.ExitStack()
+
+    def __enter__(self) -> _Joined:
+        # The parts beside a file (its disk), else (stdout, a pipe, a device) in the temp dir.
+        beside = self._out is not None and (self._out.is_file() or not self._out.exists())
+        try:
+            folder = tempfile.TemporaryDirectory(
+                prefix=".vigateway-jsonl-", dir=self._out.parent if beside and self._out else None
+            )
+            self._parts = Path(self._stack.enter_context(folder))
+            self._file: BinaryIO = (
+                self._stack.enter_context(self._out.open("wb"))
+                if self._out is not None
+                else sys.stdout.buffer
+            )
+        except OSError as err:
+            self._stack.close()
+            raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self._file.flush()
+        except OSError as err:
+            if exc[0] is None:
+                raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
+        finally:
+            self._stack.close()
+
+    def part(self, k: int) -> Path:
+        """Where task ``k`` writes its lines."""
+        return self._parts / f"part-{k:05d}.jsonl"
+
+    def done(self, k: int) -> None:
+        """Task ``k`` is done: append every part that is next in order."""
+        self._done.add(k)
+        while self._next in self._done:
+            part = self.part(self._next)
+            try:
+                with part.open("rb") as f:
+                    self._file.flush()
+                    shutil.copyfileobj(f, self._file, 1 << 20)
+            except OSError as err:
+                raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
+            part.unlink()
+            self._next += 1
+
+
+def _add(a: LogResult, b: LogResult) -> LogResult:
+    """Two spans' results as one log's (the seconds: the longer span's, they ran side by side)."""
+    return LogResult(
+        a.log, a.counts + b.counts, a.per_message + b.per_message, a.bad + b.bad,
+        max(a.seconds, b.seconds),
+    )  # fmt: skip
 
 
 def _drain(sent: Any, update: Callable[[int], object]) -> None:  # noqa: ANN401 (a queue)

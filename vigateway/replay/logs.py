@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from vigateway.errors import OutputError
-from vigateway.replay.candump import LogError
+from vigateway.replay.candump import LogError, Span
 from vigateway.replay.frames import BadLine, FrameBatch
 
 _SHOWN_BAD = 20
@@ -38,8 +38,13 @@ class Frames:
         strict: bool,
         progress: bool,
         on_progress: Callable[[int], None] | None = None,
+        span: Span | None = None,
     ) -> None:
         self.logs = [Path(p) for p in logs]
+        if span is not None and len(self.logs) != 1:
+            raise ValueError("a span is of one log")
+        self.span = span
+        """Only these bytes of the one log (its lines numbered as in the whole file)."""
         self.strict = strict
         self.bad = 0
         self._progress = progress and sys.stderr.isatty() and on_progress is None
@@ -63,7 +68,9 @@ class Frames:
             bar = _bar(path, self._progress)
             progress = self._on_progress or bar.update
             try:
-                for batch in read_log(path, on_bad=self._on_bad, on_progress=progress):
+                for batch in read_log(
+                    path, on_bad=self._on_bad, on_progress=progress, span=self.span
+                ):
                     batch.log = str(path)
                     yield batch
             finally:

@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from vigateway.replay.candump import LogError, OnBad, read_candump
+from vigateway.replay.candump import LogError, OnBad, Span, read_candump
 from vigateway.replay.frames import FrameBatch, batch_of
 
 CANDUMP = (".log", ".candump", ".txt")
@@ -33,14 +33,17 @@ def read_log(
     *,
     on_bad: OnBad | None = None,
     on_progress: Callable[[int], None] | None = None,
+    span: Span | None = None,
 ) -> Iterator[FrameBatch]:
-    """The frames of a log, a batch at a time, in log order."""
+    """The frames of a log, a batch at a time, in log order (``span``: of a candump log)."""
     p = Path(path)
     if not p.exists():
         raise LogError(f"{p}: no such file")
     if is_candump(p):
-        yield from read_candump(p, on_bad=on_bad, on_progress=on_progress)
+        yield from read_candump(p, on_bad=on_bad, on_progress=on_progress, span=span)
         return
+    if span is not None:
+        raise LogError(f"{p}: only a candump log is read in spans")
     if p.suffix.lower().removesuffix(".gz") not in PYTHON_CAN and not p.name.endswith(".gz"):
         known = ", ".join((*CANDUMP, *PYTHON_CAN))
         raise LogError(f"{p}: not a log format vigateway knows ({known}, and .gz of them)")

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
 from vigateway.cli.options import add_log_options, jobs_number, names
-from vigateway.errors import ConfigError, OutputError
+from vigateway.errors import OutputError
 from vigateway.files import load_dbc
 from vigateway.replay.decode import check_names, decode_logs
 from vigateway.replay.logs import Frames, check_not_an_input
@@ -56,7 +56,7 @@ def add_parser(
         "--jobs",
         type=jobs_number,
         metavar="N",
-        help="decode the logs in N processes (Parquet, CSV; default: the cores)",
+        help="decode in N processes: the logs, or spans of a long candump log (default: the cores)",
     )
     decode.add_argument(
         "--strict-length",
@@ -72,14 +72,15 @@ def add_parser(
 
 
 def _run(args: argparse.Namespace) -> int:
-    from vigateway.replay.fleet import default_jobs, expand_logs  # noqa: PLC0415
+    from vigateway.replay.fleet import cut_logs, default_jobs, expand_logs  # noqa: PLC0415
 
     db = load_dbc(args.dbc, strict=False)
     messages = check_names("message", args.messages, [m.name for m in db.messages])
     signals = check_names(
         "signal", args.signals, sorted({s.name for m in db.messages for s in m.signals})
     )
-    logs = [str(p) for p in expand_logs(args.logs)]
+    paths = expand_logs(args.logs)
+    logs = [str(p) for p in paths]
     out = Path(args.out) if args.out else None
     check_not_an_input(out, logs)
     kind: Format = args.format or (
@@ -87,12 +88,10 @@ def _run(args: argparse.Namespace) -> int:
     )
     if kind != "jsonl" and out is not None and out.is_dir():
         check_no_dataset(out)
-    if kind == "jsonl" and (args.jobs or 1) > 1:
-        msg = "--jobs: JSONL is written in log order, by one process (use --format parquet or csv)"
-        raise ConfigError(msg)
-    jobs = min(args.jobs or (1 if kind == "jsonl" else default_jobs()), len(logs))
-    if jobs > 1 and out is not None:
-        return _fleet(args, [Path(p) for p in logs], out, kind, jobs, messages, signals)
+    jobs = args.jobs or default_jobs()
+    # Several processes for several logs, or for one long candump log cut into spans.
+    if jobs > 1 and (out is not None or kind == "jsonl") and len(cut_logs(paths, jobs)) > 1:
+        return _fleet(args, paths, out, kind, jobs, messages, signals)
     frames = Frames(logs, strict=args.strict, progress=not args.no_progress)
     result = decode_logs(
         frames,
@@ -110,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
 def _fleet(  # noqa: PLR0913, PLR0917 (what _run worked out)
     args: argparse.Namespace,
     logs: list[Path],
-    out: Path,
+    out: Path | None,
     kind: Format,
     jobs: int,
     messages: set[str] | None,
@@ -120,6 +119,8 @@ def _fleet(  # noqa: PLR0913, PLR0917 (what _run worked out)
     from vigateway.replay.fleet import decode_fleet  # noqa: PLC0415
 
     def one(r: LogResult) -> None:
+        if len(logs) == 1:
+            return  # one log's spans: the summary says it all
         line = f"{r.log}: {r.counts['frames']} frames, {r.counts['decoded']} decoded, "
         print(f"{line}{r.bad} malformed lines skipped; {r.seconds:.2f} s", file=sys.stderr)
 
