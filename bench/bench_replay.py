@@ -127,9 +127,10 @@ def timed(fn: object) -> float:
 
 
 def ours(log: Path, db_path: Path, out: Path, kind: str) -> tuple[float, float]:
-    """Wall seconds and peak RSS (MB) of ``vigateway replay decode``, a process of its own.
+    """Wall seconds and peak RSS (MB) of ``vigateway replay decode --jobs 1``, a process.
 
-    End to end: the interpreter's start and the DBC's loading count against us.
+    End to end: the interpreter's start and the DBC's loading count against us. One process:
+    its peak is the memory of one job.
     """
     # VmHWM: the peak of this process's own memory (ru_maxrss would carry the parent's peak
     # over the fork and exec).
@@ -139,7 +140,7 @@ def ours(log: Path, db_path: Path, out: Path, kind: str) -> tuple[float, float]:
         "print(hwm.split()[1], file=sys.stderr); sys.exit(status)"
     )
     command = [sys.executable, "-c", probe, "replay", "decode", str(log), "--dbc", str(db_path),
-               "--out", str(out), "--format", kind, "--no-progress"]  # fmt: skip
+               "--out", str(out), "--format", kind, "--no-progress", "--jobs", "1"]  # fmt: skip
     start = time.perf_counter()
     run = subprocess.run(command, check=True, capture_output=True, text=True)  # noqa: S603
     seconds = time.perf_counter() - start
@@ -198,6 +199,8 @@ def whole_processes(tmp: Path, frames: int, runs: int = 3) -> None:
     """Whole processes on a generated log of the Honda Civic DBC (few signals per message).
 
     Start-up, DBC load, read, decode, write; the best of ``runs`` each, ratios in one run.
+    ``replay decode`` with its default ``--jobs`` (the cores: the log cut into spans) and with
+    one process.
     """
     civic = (
         REALDATA
@@ -236,8 +239,16 @@ def whole_processes(tmp: Path, frames: int, runs: int = 3) -> None:
             "-c",
             f"{py} -m cantools decode --no-strict {civic} < {log} > /dev/null",
         ],
-        "vigateway replay decode -> parquet": [*ours, "--out", "{fresh}", "--jobs", "1"],
+        "vigateway replay decode -> parquet": [*ours, "--out", "{fresh}"],
+        "vigateway replay decode -> parquet, --jobs 1": [*ours, "--out", "{fresh}", "--jobs", "1"],
         "vigateway replay decode -> jsonl": [*ours, "--out", str(tmp / "wp.jsonl")],
+        "vigateway replay decode -> jsonl, --jobs 1": [
+            *ours,
+            "--out",
+            str(tmp / "wp1.jsonl"),
+            "--jobs",
+            "1",
+        ],
         "python reads the file (floor)": [py, "-c", f"open({str(log)!r}, 'rb').read()"],
         "python start, imports of vigateway replay (floor)": [
             py,
