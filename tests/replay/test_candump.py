@@ -269,3 +269,15 @@ def test_the_column_parse_equals_the_line_by_line_one(lines: list[bytes]) -> Non
         assert tuple(map(bool, flags)) == (extended, remote, error, fd), line
         assert bytes(batch.data[i, : batch.length[i]]) == data, line
         assert int(batch.direction[i]) == direction, line
+
+
+def test_crlf_line_ends_read_as_lf_ones() -> None:
+    lines = ["(1733000000.000100) can0 123#DEADBEEF", "(1733000000.000200) can0 12345678#0102 T"]
+    lf, _ = parse_chunk(("\n".join(lines) + "\n").encode(), 1, print)
+    crlf, _ = parse_chunk(("\r\n".join(lines) + "\r\n").encode(), 1, print)
+    mixed, _ = parse_chunk(f"{lines[0]}\r\n{lines[1]}".encode(), 1, print)  # no last newline
+    for batch in (crlf, mixed):
+        assert batch.t.tolist() == lf.t.tolist()
+        assert batch.arbitration_id.tolist() == lf.arbitration_id.tolist() == [0x123, 0x12345678]
+        assert batch.data.tolist() == lf.data.tolist()
+        assert batch.direction.tolist() == lf.direction.tolist() == [0, TX]

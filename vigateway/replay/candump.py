@@ -21,7 +21,7 @@ import gzip
 import re
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import BinaryIO, Protocol
+from typing import BinaryIO, Protocol, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -30,6 +30,7 @@ from numpy.lib.stride_tricks import as_strided
 from vigateway.errors import VigatewayError
 from vigateway.replay.frames import MAX_NS_SECONDS, RX, TX, BadLine, FrameBatch, empty_batch
 
+_T = TypeVar("_T", bound=np.generic)
 CAN_ERR_FLAG = 0x20000000
 CAN_EFF_MASK = 0x1FFFFFFF
 _OVER_29_BITS = 0xC0000000
@@ -262,7 +263,8 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
         return empty_batch(), 0
     starts = np.concatenate(([0], nl[: n - 1] + 1)).astype(np.intp)
     ends = ends.astype(np.intp)
-    ends = ends - ((ends > starts) & (a[np.maximum(ends - 1, 0)] == 13))
+    if b"\r" in buf:  # CRLF line ends (a search in C first: most logs have none)
+        ends = ends - ((ends > starts) & (a[np.maximum(ends - 1, 0)] == 13))
     lengths = ends - starts
 
     t = np.zeros(n, np.float64)
@@ -312,20 +314,24 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
 
     is_error = valid & eight & ((ident & CAN_ERR_FLAG) != 0)
     index = np.flatnonzero(valid)
+
+    def kept(column: npt.NDArray[_T]) -> npt.NDArray[_T]:
+        return column if len(index) == n else column[index]  # every line a frame: no copy
+
     batch = FrameBatch(
-        t=t[index],
-        t_ns=t_ns[index],
-        channel=channel[index],
+        t=kept(t),
+        t_ns=kept(t_ns),
+        channel=kept(channel),
         channels=names,
-        arbitration_id=np.where(is_error, ident & CAN_EFF_MASK, ident)[index].astype(np.uint32),
-        is_extended=(valid & eight & ~is_error)[index],
+        arbitration_id=kept(np.where(is_error, ident & CAN_EFF_MASK, ident)).astype(np.uint32),
+        is_extended=kept(valid & eight & ~is_error),
         is_remote=np.zeros(len(index), np.bool_),
-        is_error=is_error[index],
+        is_error=kept(is_error),
         is_fd=np.zeros(len(index), np.bool_),
-        length=length[index],
-        data=data[index],
+        length=kept(length),
+        data=kept(data),
         line=line_base + index.astype(np.int64),
-        direction=direction[index],
+        direction=kept(direction),
     )
     extra: list[tuple[int, float, str, int, bool, bool, bool, bool, bytes, int, int]] = []
     for i in np.flatnonzero((lengths > 0) & ~valid).tolist():

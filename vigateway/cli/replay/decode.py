@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import time
 from collections import Counter
@@ -75,6 +76,10 @@ def _run(args: argparse.Namespace) -> int:
     from vigateway.replay.fleet import cut_logs, default_jobs, expand_logs  # noqa: PLC0415
 
     db = load_dbc(args.dbc, strict=False)
+    # What is loaded now (the modules, the DBC) lives as long as the run: out of the garbage
+    # collector's full passes (one is 18 ms with a large DBC), and untouched by it in the
+    # forked workers (their pages stay shared).
+    gc.freeze()
     messages = check_names("message", args.messages, [m.name for m in db.messages])
     signals = check_names(
         "signal", args.signals, sorted({s.name for m in db.messages for s in m.signals})
