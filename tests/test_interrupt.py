@@ -1,5 +1,6 @@
 """Ctrl-C, one rule for every subcommand: exit status 130 and a line saying what was done,
-after the safe stop where there is one; never a traceback. SIGTERM (systemd's stop) is 0.
+after the safe stop where there is one; never a traceback. SIGTERM (systemd's stop) is 0;
+in replay decode, which would leave unfinished work behind, it unwinds as Ctrl-C does: 143.
 
 Real processes and real signals: each test waits for the process to be under way (a line it
 prints), then signals it. No timing is asserted.
@@ -12,6 +13,8 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -112,3 +115,66 @@ def test_ctrl_c_in_send() -> None:
     assert process.returncode == 130, err
     assert err.strip().splitlines()[-1].startswith("interrupted: stopped sending")
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("kind", ["jsonl", "parquet"])
+@pytest.mark.parametrize(
+    ("sig", "group", "status", "said"),
+    [
+        (signal.SIGINT, True, 130, "interrupted"),  # Ctrl-C: the whole process group
+        (signal.SIGTERM, False, 143, "terminated"),  # kill, timeout: the main process only
+    ],
+)
+def test_a_stopped_decode_in_processes_leaves_no_part_and_no_worker(
+    tmp_path: Path, kind: str, sig: signal.Signals, group: bool, status: int, said: str
+) -> None:
+    from tests.replay.logs import vehicle_log  # noqa: PLC0415
+
+    first, silent = tmp_path / "first.log", tmp_path / "silent.log"
+    vehicle_log(first, 0.5)
+    # A log whose writer goes silent after 400,000 lines (its tables or JSONL part begun):
+    # its task cannot end by itself.
+    os.mkfifo(silent)
+    writer = os.open(silent, os.O_RDWR)
+    lines = b"".join(b"(%d.000000) vcan0 200#%016X\n" % (1733000000 + k, k) for k in range(400_000))
+    feeding = threading.Thread(target=os.write, args=(writer, lines), daemon=True)
+    feeding.start()
+    out = tmp_path / ("out.jsonl" if kind == "jsonl" else "out")
+    begun = "message=*/part-00001.parquet" if kind == "parquet" else ".vigateway-*/part-00001.*"
+    dbc = str(ROOT / "dbc" / "vigateway_dbw.dbc")
+    argv = ["replay", "decode", str(first), str(silent), "--dbc", dbc, "--no-progress"]
+    try:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "vigateway", *argv, "--jobs", "2", "--out", str(out)],
+            cwd=ROOT,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        _until(_lines(process.stderr), f"{first}: ")  # the first log is decoded
+        deadline = time.monotonic() + 300
+        while not list((out if kind == "parquet" else tmp_path).glob(begun)):
+            assert time.monotonic() < deadline, "the silent log's output never began"
+            time.sleep(0.05)
+        if group:
+            os.killpg(process.pid, sig)
+        else:
+            process.send_signal(sig)
+        _, err = process.communicate(timeout=300)
+    finally:
+        os.close(writer)
+    assert process.returncode == status, err
+    assert err.strip().splitlines()[-1].startswith(f"{said}: stopped decoding"), err
+    assert "Traceback" not in err
+    with pytest.raises(ProcessLookupError):
+        os.killpg(process.pid, 0)  # no worker is left
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".vigateway")]
+    alone = tmp_path / ("alone.jsonl" if kind == "jsonl" else "alone")
+    whole = [sys.executable, "-m", "vigateway", *argv[:3], *argv[4:], "--out", str(alone)]
+    subprocess.run(whole, cwd=ROOT, check=True, capture_output=True)  # the first log alone
+    if kind == "jsonl":
+        assert out.read_bytes() == alone.read_bytes()  # the finished log's rows, nothing else
+    else:
+        parts = sorted(p.name for p in out.glob("message=*/*.parquet"))
+        assert parts
+        assert set(parts) == {"part-00000.parquet"}  # the silent log's parts are removed

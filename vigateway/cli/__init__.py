@@ -101,8 +101,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for leaf in _leaves(ours):
             print(f"error: {leaf}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return interrupted(getattr(args, "on_interrupt", "stopped"))
+    except KeyboardInterrupt as err:
+        return interrupted(getattr(args, "on_interrupt", "stopped"), err)
     except BrokenPipeError:
         # The reader went away (``vigateway demo | head``): stop quietly.
         devnull = os.open(os.devnull, os.O_WRONLY)

@@ -1,8 +1,9 @@
 """How a command ends after Ctrl-C: one rule for all.
 
 Exit status 130 and a line saying what was done (after the safe stop, where there is one),
-never a traceback. SIGTERM, systemd's stop, is an orderly end: 0. A subcommand says what an
-interrupt leaves behind with ``set_defaults(on_interrupt=...)``.
+never a traceback. SIGTERM, systemd's stop, is an orderly end: 0 (a batch command that would
+leave unfinished work behind unwinds as for Ctrl-C instead, and ends with 143). A subcommand
+says what an interrupt leaves behind with ``set_defaults(on_interrupt=...)``.
 """
 
 from __future__ import annotations
@@ -17,10 +18,33 @@ if TYPE_CHECKING:
 
 INTERRUPTED = 130
 """The exit status after Ctrl-C (128 + SIGINT), as shells report it."""
+TERMINATED = 143
+"""The exit status of a batch command that SIGTERM stopped (128 + SIGTERM)."""
 
 
-def interrupted(done: str) -> int:
+class Terminated(KeyboardInterrupt):
+    """SIGTERM in a batch command: unwinds as Ctrl-C does, its cleanups with it."""
+
+
+def terminate_as_interrupt() -> None:
+    """SIGTERM (``kill``, ``timeout``, systemd) ends a batch command the way Ctrl-C does.
+
+    For a command that leaves work behind when killed outright (unfinished tables, parts of
+    a JSONL output): it unwinds, each writer removes what it has not finished, and it exits
+    with 143. The daemon's SIGTERM is its orderly stop instead (:func:`stop_on_signals`).
+    """
+
+    def on_sigterm(signum: int, frame: object) -> None:
+        raise Terminated
+
+    signal.signal(signal.SIGTERM, on_sigterm)
+
+
+def interrupted(done: str, err: KeyboardInterrupt | None = None) -> int:
     """Say what was done, and return the status."""
+    if isinstance(err, Terminated):
+        print(f"terminated: {done}", file=sys.stderr)
+        return TERMINATED
     print(f"interrupted: {done}", file=sys.stderr)
     return INTERRUPTED
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from vigateway.bus import BusSettings
 
 
@@ -45,6 +47,16 @@ def jobs_number(text: str) -> int:
         msg = f"not a number of processes (1-256): {text!r}"
         raise argparse.ArgumentTypeError(msg)
     return jobs
+
+
+def table_or_lines(out: Path | None) -> Literal["parquet", "jsonl"]:
+    """The default format for ``--out``: Parquet for a folder, JSONL for the rest.
+
+    A new name without a suffix is a folder to make; stdout, a file, a pipe, a device: JSONL.
+    """
+    if out is not None and (out.is_dir() or not (out.exists() or out.suffix)):
+        return "parquet"
+    return "jsonl"
 
 
 def names(text: str) -> list[str]:

@@ -21,6 +21,7 @@ import multiprocessing
 import os
 import queue
 import shutil
+import signal
 import stat
 import sys
 import tempfile
@@ -178,16 +179,47 @@ class LogResult:
 
 
 _progress: Any = None  # a worker's queue of bytes read (set in each worker process)
+_stop: Any = None  # the run's stop: set when it ends early (an error, an interrupt)
+_GRACE_S = 2.0
+"""How long the tasks running when the run ends early have to see its stop."""
 
 
-def _worker_init(progress: Any) -> None:  # noqa: ANN401 (a multiprocessing queue)
-    global _progress  # noqa: PLW0603 (one per worker process, set once)
-    _progress = progress
+class Stopped(Exception):  # noqa: N818 (what happened, not an error of its own)
+    """A worker's task ended because the run did."""
+
+
+_busy = False  # a worker is in a task
+_leave = False  # a worker leaves once its task has unwound (SIGTERM)
+
+
+def _worker_init(progress: Any, stop: Any) -> None:  # noqa: ANN401 (multiprocessing objects)
+    """A worker: the run's queue and stop; the end of a run is the parent's to say.
+
+    Ctrl-C reaches the whole process group: a worker leaves it to the parent, which sets the
+    stop (a task sees it at its next chunk) and kills the workers still running after a grace
+    period. SIGTERM (a group's stop): a task unwinds, its writer removing what it has not
+    finished, and the worker exits; an idle worker just exits.
+    """
+    global _progress, _stop  # one per worker process, set once
+    _progress, _stop = progress, stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    global _leave  # noqa: PLW0603 (the worker's state)
+    if _busy:
+        _leave = True
+        raise Stopped
+    os._exit(0)  # idle: nothing to finish or remove
 
 
 def _report(n: int) -> None:
+    """Bytes read; and where the run has ended, the end of this task (a chunk at most later)."""
     if _progress is not None:
         _progress.put(n)
+    if _stop is not None and _stop.is_set():
+        raise Stopped
 
 
 @dataclass(frozen=True)
@@ -207,7 +239,18 @@ class _Task:
 
 
 def _decode_one(task: _Task) -> LogResult:
-    """One log into its own parts of the dataset (in a worker process)."""
+    """One log (or span) into its own parts of the output (in a worker process)."""
+    global _busy  # noqa: PLW0603 (the worker's state, for its SIGTERM handler)
+    _busy = True
+    try:
+        return _decode_task(task)
+    finally:
+        _busy = False
+        if _leave:
+            os._exit(0)  # unwound after SIGTERM: the parent is ending the run
+
+
+def _decode_task(task: _Task) -> LogResult:
     from vigateway.replay.decode import decode_logs  # noqa: PLC0415
     from vigateway.replay.logs import Frames  # noqa: PLC0415
 
@@ -257,23 +300,19 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
 
     context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
     sent: Any = context.Queue()
+    stop = context.Event()
     total = sum(_size(p) for p in logs)
     tasks = cut_logs(logs, jobs, span_bytes)
     if context.get_start_method() == "fork":
-        # Loaded once, before the workers are forked: the DBC, the decoder and the writers'
-        # modules (pyarrow's import alone is a tenth of a second a worker would wait for).
-        _database(dbc)
-        importlib.import_module("vigateway.replay.decoder")
-        importlib.import_module("vigateway.replay.output")
-        if kind == "jsonl":
-            importlib.import_module("pyarrow.compute")
+        _preload(dbc, kind)
     left = Counter(i for i, _ in tasks)
     results: dict[int, LogResult] = {}
     with contextlib.ExitStack() as stack:
         joined = stack.enter_context(_Joined(out)) if kind == "jsonl" else None
         if joined is None and out is None:
             raise OutputError(f"--format {kind} writes a directory: give --out DIR")
-        workers, init = min(jobs, len(tasks)), (_worker_init, (sent,))
+        others = set(multiprocessing.active_children())
+        workers, init = min(jobs, len(tasks)), (_worker_init, (sent, stop))
         pool = stack.enter_context(
             ProcessPoolExecutor(workers, mp_context=context, initializer=init[0], initargs=init[1])
         )
@@ -283,6 +322,7 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
             target = str(joined.part(k) if joined is not None else out)
             task = _Task(k, str(logs[i]), span, target, *options)
             futures[pool.submit(_decode_one, task)] = (k, i)
+        ours = [p for p in multiprocessing.active_children() if p not in others]
         bar = tqdm(total=total, unit="B", unit_scale=True, desc=f"{len(logs)} logs",
                    disable=not (progress and sys.stderr.isatty()), leave=False)  # fmt: skip
         pending = set(futures)
@@ -300,8 +340,9 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
                     if not left[i] and on_log is not None:
                         on_log(results[i])
         except BaseException:
-            for future in pending:
-                future.cancel()
+            _stop_workers(stop, pending, ours)
+            if joined is None and out is not None:
+                _remove_parts(out, kind, _unfinished(futures))
             raise
         finally:
             _drain(sent, bar.update)
@@ -309,6 +350,49 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
     if kind == "parquet" and out is not None:
         write_common_metadata(out)
     return [results[i] for i in range(len(logs))]
+
+
+def _stop_workers(
+    stop: Any,  # noqa: ANN401 (a multiprocessing Event)
+    pending: set[Future[LogResult]],
+    workers: list[multiprocessing.process.BaseProcess],
+) -> None:
+    """The run ends early: every task ends, within a chunk or killed.
+
+    The tasks not started never start; a running one sees ``stop`` when it reads its next
+    chunk and removes what it has not finished. A worker still running after a grace period
+    (a log that is a pipe whose writer is silent) is killed; the parts of every task that
+    did not finish are then removed by :func:`_remove_parts`.
+    """
+    stop.set()
+    for future in pending:
+        future.cancel()
+    wait(pending, timeout=_GRACE_S)
+    for worker in workers:
+        if worker.is_alive():
+            worker.kill()
+
+
+def _remove_parts(out: Path, kind: Format, tasks: Iterable[int]) -> None:
+    """The tables of tasks that did not finish (a killed worker could not remove its own)."""
+    for k in tasks:
+        for path in out.glob(f"message=*/part-{k:05d}.{kind}"):
+            with contextlib.suppress(OSError):
+                path.unlink()
+            with contextlib.suppress(OSError):
+                path.parent.rmdir()  # only if it is empty: another part may be there
+
+
+def _preload(dbc: str, kind: Format) -> None:
+    """Loaded once, before the workers are forked: the DBC, the decoder, the writers' modules.
+
+    pyarrow's import alone is a tenth of a second each worker would wait for.
+    """
+    _database(dbc)
+    importlib.import_module("vigateway.replay.decoder")
+    importlib.import_module("vigateway.replay.output")
+    if kind == "jsonl":
+        importlib.import_module("pyarrow.compute")
 
 
 class _Joined:
@@ -365,6 +449,23 @@ class _Joined:
                 raise OutputError(f"{self._name}: cannot write: {err.strerror or err}") from err
             part.unlink()
             self._next += 1
+
+
+def _unfinished(futures: dict[Future[LogResult], tuple[int, int]]) -> set[int]:
+    """The tasks of every log that one of its tasks left unfinished (a log is all or none).
+
+    A task that ended on a log error (a damaged .gz, a bad line with --strict) kept its
+    frames before it, as one process does: it is finished.
+    """
+    failed = {i for f, (_, i) in futures.items() if not _finished(f)}
+    return {k for k, i in futures.values() if i in failed}
+
+
+def _finished(future: Future[LogResult]) -> bool:
+    if not future.done() or future.cancelled():
+        return False
+    error = future.exception()
+    return error is None or isinstance(error, LogError)
 
 
 def _add(a: LogResult, b: LogResult) -> LogResult:

@@ -10,7 +10,8 @@ from collections import Counter
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
-from vigateway.cli.options import add_log_options, jobs_number, names
+from vigateway.cli.ending import terminate_as_interrupt
+from vigateway.cli.options import add_log_options, jobs_number, names, table_or_lines
 from vigateway.errors import OutputError
 from vigateway.files import load_dbc
 from vigateway.replay.decode import check_names, decode_logs
@@ -38,7 +39,8 @@ def add_parser(
     decode.add_argument("--dbc", required=True, metavar="DBC", help="the DBC to decode with")
     decode.add_argument("--out", metavar="OUT", help="a file (jsonl) or a directory (csv, parquet)")
     decode.add_argument("--format", choices=("jsonl", "csv", "parquet"), default=None,
-                        help="default: parquet if OUT is a directory, else jsonl")  # fmt: skip
+                        help="default: parquet if OUT is a directory or a new name without a"
+                        " suffix, else jsonl (a file, a pipe, a device)")  # fmt: skip
     decode.add_argument(
         "--messages",
         type=names,
@@ -73,6 +75,7 @@ def add_parser(
 
 
 def _run(args: argparse.Namespace) -> int:
+    terminate_as_interrupt()  # no unfinished table or JSONL part left behind by a kill
     from vigateway.replay.fleet import cut_logs, default_jobs, expand_logs  # noqa: PLC0415
 
     db = load_dbc(args.dbc, strict=False)
@@ -88,9 +91,7 @@ def _run(args: argparse.Namespace) -> int:
     logs = [str(p) for p in paths]
     out = Path(args.out) if args.out else None
     check_not_an_input(out, logs)
-    kind: Format = args.format or (
-        "parquet" if out is not None and (out.is_dir() or not out.suffix) else "jsonl"
-    )
+    kind: Format = args.format or table_or_lines(out)
     if kind != "jsonl" and out is not None and out.is_dir():
         check_no_dataset(out)
     jobs = args.jobs or default_jobs()

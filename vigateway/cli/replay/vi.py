@@ -7,7 +7,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from vigateway.cli.options import add_log_options
+from vigateway.cli.options import add_log_options, table_or_lines
 from vigateway.config import load_config
 from vigateway.replay.logs import Frames, check_not_an_input
 from vigateway.replay.timeline import RecordSink, vi_records
@@ -31,7 +31,7 @@ def add_parser(
         "--format",
         choices=("jsonl", "parquet"),
         default=None,
-        help="default: parquet if OUT has no suffix, else jsonl",
+        help="default: parquet if OUT is a directory or a new name without a suffix, else jsonl",
     )
     add_log_options(vi)
     vi.set_defaults(func=_run, on_interrupt="stopped; the output holds the log read so far")
@@ -41,7 +41,7 @@ def _run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     out = Path(args.out) if args.out else None
     check_not_an_input(out, args.logs)
-    kind = args.format or ("parquet" if out is not None and not out.suffix else "jsonl")
+    kind = args.format or table_or_lines(out)
     frames = Frames(args.logs, strict=args.strict, progress=not args.no_progress)
     counts: Counter[str] = Counter()
     sink = RecordSink(kind, out)
