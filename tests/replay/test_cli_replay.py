@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import json
 import math
+import os
 import uuid
 from datetime import UTC, datetime
 from pathlib import Path
@@ -413,3 +414,18 @@ def test_the_extended_id_rule_and_strict_length(
     out, err = capsys.readouterr()
     assert len(_jsonl(out)) == 2
     assert "  long_Std: 1" in err
+
+
+def test_the_default_format_follows_what_out_is(tmp_path: Path) -> None:
+    log = tmp_path / "vehicle.log"
+    vehicle_log(log, 0.2)
+    base = ["replay", "decode", str(log), "--dbc", str(DBC), "--no-progress", "--out"]
+    made, existing, file = tmp_path / "new", tmp_path / "folder", tmp_path / "existing"
+    existing.mkdir()
+    file.write_text("")
+    for out in (made, existing, file):
+        assert main([*base, str(out)]) == 0
+    assert (made / "_common_metadata").exists()  # a new name without a suffix: a dataset
+    assert (existing / "_common_metadata").exists()  # a folder: a dataset
+    assert file.read_text().startswith('{"t":')  # a file, though it has no suffix: JSONL
+    assert main([*base, os.devnull]) == 0  # a device: JSONL, not "cannot create"
