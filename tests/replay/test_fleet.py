@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from vigateway.cli import main
 from vigateway.replay import decode_log
 from vigateway.replay.candump import LogError, read_candump
-from vigateway.replay.fleet import _Joined, cut_logs, decode_fleet, expand_logs
+from vigateway.replay.fleet import _Joined, cut_logs, decode_fleet, expand_logs, tasks_of
 from vigateway.replay.frames import BadLine
 
 from .logs import vehicle_log
@@ -144,6 +144,10 @@ def test_a_long_log_is_cut_into_spans_for_the_jobs(tmp_path: Path) -> None:
     assert cut_logs([log], 2, least=size) == [(0, (0, None))]  # a span is at least that long
     assert cut_logs([gz, other], 4, least=100) == [(0, (0, None)), (1, (0, None))]
     assert cut_logs([log, log], 2, least=1000) == [(0, (0, None)), (1, (0, None))]
+    # A table task keeps more than a core busy (its writers): a span per two processes.
+    assert tasks_of([log], 2, "jsonl", least=1000) == cut_logs([log], 2, least=1000)
+    assert tasks_of([log], 2, "parquet", least=1000) == [(0, (0, None))]
+    assert tasks_of([log], 4, "parquet", least=1000) == cut_logs([log], 2, least=1000)
 
 
 @pytest.mark.parametrize("kind", ["parquet", "jsonl"])
@@ -151,10 +155,11 @@ def test_spans_of_a_log_decode_as_the_whole_log(kind: str, tmp_path: Path) -> No
     log = tmp_path / "long.log"
     _long_log(log, 3000, broken=2500)
     results = {}
+    jobs = {"jsonl": 3, "parquet": 6}  # three spans: tables take a span per two processes
     for name, span_bytes in (("whole", 1 << 30), ("spans", 20_000)):
         out = tmp_path / (name if kind == "parquet" else f"{name}.jsonl")
         results[name] = decode_fleet(
-            [log], str(DBC), out, kind, jobs=3, span_bytes=span_bytes, progress=False
+            [log], str(DBC), out, kind, jobs=jobs[kind], span_bytes=span_bytes, progress=False
         )
     whole, spans = results["whole"][0], results["spans"][0]
     assert (spans.counts, spans.per_message, spans.bad) == (whole.counts, whole.per_message, 1)
@@ -171,7 +176,7 @@ def test_a_bad_line_in_a_later_span_is_named_by_its_line(tmp_path: Path) -> None
     _long_log(log, 3000, broken=2500)
     with pytest.raises(LogError, match=rf"{log}:2500: not a candump line"):
         decode_fleet(
-            [log], str(DBC), tmp_path / "out", "parquet", jobs=2, span_bytes=20_000,
+            [log], str(DBC), tmp_path / "out", "parquet", jobs=4, span_bytes=20_000,
             strict=True, progress=False,
         )  # fmt: skip
 

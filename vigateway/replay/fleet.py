@@ -73,6 +73,18 @@ def expand_logs(args: Iterable[str]) -> list[Path]:
     return list(dict.fromkeys(found))
 
 
+def tasks_of(
+    logs: list[Path], jobs: int, kind: Format, least: int = CHUNK_BYTES
+) -> list[tuple[int, Span]]:
+    """The tasks of a run of ``jobs`` processes writing ``kind``: :func:`cut_logs`.
+
+    A JSONL task keeps one core busy, a table task about 1.3 (its writer threads): tables
+    are cut into a span per two processes (on two cores, a log of tables cut in two measured
+    no faster than whole; JSONL 12-15 % faster).
+    """
+    return cut_logs(logs, jobs if kind == "jsonl" else max(1, jobs // 2), least)
+
+
 def cut_logs(logs: list[Path], jobs: int, least: int = CHUNK_BYTES) -> list[tuple[int, Span]]:
     """The tasks of a run: each log's index and the span of it a task reads, in log order.
 
@@ -302,7 +314,7 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
     sent: Any = context.Queue()
     stop = context.Event()
     total = sum(_size(p) for p in logs)
-    tasks = cut_logs(logs, jobs, span_bytes)
+    tasks = tasks_of(logs, jobs, kind, span_bytes)
     if context.get_start_method() == "fork":
         _preload(dbc, kind)
     left = Counter(i for i, _ in tasks)

@@ -76,7 +76,7 @@ def add_parser(
 
 def _run(args: argparse.Namespace) -> int:
     terminate_as_interrupt()  # no unfinished table or JSONL part left behind by a kill
-    from vigateway.replay.fleet import cut_logs, default_jobs, expand_logs  # noqa: PLC0415
+    from vigateway.replay.fleet import default_jobs, expand_logs, tasks_of  # noqa: PLC0415
 
     db = load_dbc(args.dbc, strict=False)
     # What is loaded now (the modules, the DBC) lives as long as the run: out of the garbage
@@ -96,7 +96,7 @@ def _run(args: argparse.Namespace) -> int:
         check_no_dataset(out)
     jobs = args.jobs or default_jobs()
     # Several processes for several logs, or for one long candump log cut into spans.
-    if jobs > 1 and (out is not None or kind == "jsonl") and len(cut_logs(paths, jobs)) > 1:
+    if jobs > 1 and (out is not None or kind == "jsonl") and len(tasks_of(paths, jobs, kind)) > 1:
         return _fleet(args, paths, out, kind, jobs, messages, signals)
     frames = Frames(logs, strict=args.strict, progress=not args.no_progress)
     result = decode_logs(
