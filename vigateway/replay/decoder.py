@@ -189,12 +189,16 @@ class Decoder:
         cuts = np.flatnonzero(np.diff(key[perm])) + 1
         out: list[Decoded] = []
         known = 0
+        # Each frame's first 8 bytes as one 64-bit word, for the whole batch at once: a
+        # message's frames are then a gather of words (a gather of rows of bytes, per message,
+        # took 70 us of its 180 with a DBC of 146 messages).
+        words = np.ascontiguousarray(batch.data[:, :8]).view("<u8").ravel()
         for rows in np.split(order, cuts) if len(order) else []:
             message = self._compiled(int(ids[rows[0]]))
             if message is None:
                 continue
             known += len(rows)
-            decoded = self._message(message, batch, rows)
+            decoded = self._message(message, batch, rows, words)
             if decoded is not None:
                 out.append(decoded)
         self.counts["unknown_id"] += len(order) - known
@@ -207,7 +211,11 @@ class Decoder:
         return message
 
     def _message(
-        self, m: _Message, batch: FrameBatch, rows: npt.NDArray[np.intp]
+        self,
+        m: _Message,
+        batch: FrameBatch,
+        rows: npt.NDArray[np.intp],
+        words: npt.NDArray[np.uint64],
     ) -> Decoded | None:
         short = batch.length[rows] < m.length
         if short.any():
@@ -222,8 +230,7 @@ class Decoder:
             return None
         if not m.vectorized:
             return self._one_by_one(m, batch, rows)
-        data = np.ascontiguousarray(batch.data[rows, :8])
-        little = data.view("<u8").ravel()
+        little = words[rows]
         big = little.byteswap() if any(s.big_endian for s in m.signals) else little
         raw = {s.name: _raw(s, big if s.big_endian else little) for s in m.signals}
         present: dict[str, npt.NDArray[np.bool_]] = {}
