@@ -116,21 +116,20 @@ def _long_log(path: Path, lines: int, broken: int | None = None) -> None:
 
 @given(st.lists(st.integers(0, 3000), max_size=6))
 @settings(max_examples=60)
-def test_spans_read_every_line_once_numbered_as_in_the_file(cuts: list[int]) -> None:
+def test_spans_read_every_line_once_bad_ones_numbered_as_in_the_file(cuts: list[int]) -> None:
     with tempfile.TemporaryDirectory() as name:
         log = Path(name) / "x.log"
         text = "".join(f"(1.{k:06d}) can0 123#{k % 256:02X}\n" for k in range(100))
         log.write_text(text.replace("(1.000042) can0 123#2A", "broken"))
         edges = sorted({0, *(c % (len(text) + 5) for c in cuts)})
         spans = [(a, b) for a, b in zip(edges, [*edges[1:], None], strict=True)]
-        lines: list[int] = []
+        stamps: list[int] = []
         bad: list[BadLine] = []
         for span in spans:
-            lines += [
-                int(x) for b in read_candump(log, on_bad=bad.append, span=span) for x in b.line
-            ]
-        assert lines == [k for k in range(1, 101) if k != 43]
-        assert [b.line for b in bad] == [43]
+            batches = read_candump(log, on_bad=bad.append, span=span)
+            stamps += [round((t - 1) * 1e6) for b in batches for t in b.t.tolist()]
+        assert stamps == [k for k in range(100) if k != 42]  # every frame once, in order
+        assert [b.line for b in bad] == [43]  # its line in the whole file
 
 
 def test_a_long_log_is_cut_into_spans_for_the_jobs(tmp_path: Path) -> None:

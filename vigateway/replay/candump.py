@@ -74,29 +74,44 @@ def read_candump(
     """The frames of a candump log, a chunk at a time (memory stays flat).
 
     ``on_progress`` hears how many bytes of the file (compressed, for .gz) each chunk took.
-    ``span``: only the lines that begin in these bytes of an uncompressed log, numbered as in
-    the whole file (one process's share of a long log).
+    ``span``: only the lines that begin in these bytes of an uncompressed log (one process's
+    share of a long log). Its batches' ``line`` counts from the span's first line; a bad line
+    is reported with its number in the whole file, the lines before the span counted then
+    (once: counting them up front would read the log up to the span for every span).
     """
     p = Path(path)
     try:
         f = gzip.open(p, "rb") if p.suffix == ".gz" else open(p, "rb")  # noqa: SIM115
     except OSError as err:
         raise LogError(f"{p}: cannot read: {err.strerror or err}") from err
+    report = on_bad or (lambda bad: None)
     try:
-        line_base, limit = 1, None
+        limit, first = None, True
         if span is not None and span != (0, None):
             if isinstance(f, gzip.GzipFile):
                 raise LogError(f"{p}: a compressed log is read whole, not in spans")
             start, stop = _line_start(f, span[0]), span[1]
             if stop is not None:
                 limit = max(0, _line_start(f, stop) - start)
-            line_base += _newlines(f, start)
             f.seek(start)
-        yield from _chunks(
-            f, p, on_bad or (lambda bad: None), on_progress, chunk_bytes, line_base, limit
-        )
+            first = start == 0  # the checks of a file's start belong to its first span
+            report = _numbered_from(p, start, report)
+        yield from _chunks(f, p, report, on_progress, chunk_bytes, limit, first)
     finally:
         f.close()
+
+
+def _numbered_from(path: Path, start: int, on_bad: OnBad) -> OnBad:
+    """``on_bad`` for a span from byte ``start``: its lines renumbered as in the whole file."""
+    before: list[int] = []
+
+    def renumbered(bad: BadLine) -> None:
+        if not before:
+            with path.open("rb") as f:
+                before.append(_newlines(f, start))
+        on_bad(BadLine(bad.line + before[0], bad.text, bad.reason))
+
+    return renumbered
 
 
 def _line_start(f: BinaryIO, at: int) -> int:
@@ -149,12 +164,12 @@ def _chunks(  # noqa: PLR0913, PLR0917 (the reader's state)
     on_bad: OnBad,
     on_progress: Callable[[int], None] | None,
     chunk_bytes: int,
-    line_base: int = 1,
     limit: int | None = None,
+    first: bool = True,
 ) -> Iterator[FrameBatch]:
+    """``first``: the chunks begin the file (its start is checked: binary data, no frames)."""
     carry = b""
-    # The checks of a file's start (binary data, not a candump log) belong to its first span.
-    first = line_base == 1
+    line_base = 1
     damage: Exception | None = None
     while True:
         size = chunk_bytes if limit is None else min(chunk_bytes, limit)
