@@ -68,10 +68,13 @@ def main(args: list[str]) -> int:
     logs = Path(tempfile.mkdtemp(prefix="vigateway-kernel-"))
     if command is None:
         command = _pytest([*args, "--basetemp", str(logs / "tests")])
+    # The VM's shell is root's: the system's tools (ip, tc) are in the sbin folders, which a
+    # CI runner's PATH may lack. VIGATEWAY_KERNEL_VM: inside, a tier that cannot run fails.
+    sbin = "/usr/local/sbin:/usr/sbin:/sbin"
     inside = (
-        f"cd {shlex.quote(str(ROOT))} && export PATH={shlex.quote(path)} "
-        f"VIGATEWAY_KERNEL_SLOW={EMULATION_SLOW} PYTHONDONTWRITEBYTECODE=1 && "
-        + shlex.join(command)
+        f"cd {shlex.quote(str(ROOT))} && export PATH={shlex.quote(path + os.pathsep + sbin)} "
+        f"VIGATEWAY_KERNEL_SLOW={EMULATION_SLOW} VIGATEWAY_KERNEL_VM=1 "
+        "PYTHONDONTWRITEBYTECODE=1 && " + shlex.join(command)
     )
     vm = [vng, "--run", str(kernel), "--user", "root", "--memory", "2G", "--cpus", "2"]
     kvm = os.environ.get("VIGATEWAY_VM_KVM") == "1"  # KVM guests did not boot everywhere
