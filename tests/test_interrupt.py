@@ -178,3 +178,16 @@ def test_a_stopped_decode_in_processes_leaves_no_part_and_no_worker(
         parts = sorted(p.name for p in out.glob("message=*/*.parquet"))
         assert parts
         assert set(parts) == {"part-00000.parquet"}  # the silent log's parts are removed
+
+
+def test_replay_decode_puts_the_sigterm_handler_back(tmp_path: Path) -> None:
+    from tests.replay.logs import vehicle_log  # noqa: PLC0415
+    from vigateway.cli import main  # noqa: PLC0415
+
+    log = tmp_path / "a.log"
+    vehicle_log(log, 0.2)
+    before = signal.getsignal(signal.SIGTERM)
+    dbc = str(ROOT / "dbc" / "vigateway_dbw.dbc")
+    out = tmp_path / "out.jsonl"
+    assert main(["replay", "decode", str(log), "--dbc", dbc, "--out", str(out)]) == 0
+    assert signal.getsignal(signal.SIGTERM) is before  # a caller's handler is its own again

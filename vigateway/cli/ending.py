@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import asyncio
+    from collections.abc import Iterator
 
 INTERRUPTED = 130
 """The exit status after Ctrl-C (128 + SIGINT), as shells report it."""
@@ -26,18 +27,24 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM in a batch command: unwinds as Ctrl-C does, its cleanups with it."""
 
 
-def terminate_as_interrupt() -> None:
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
     """SIGTERM (``kill``, ``timeout``, systemd) ends a batch command the way Ctrl-C does.
 
     For a command that leaves work behind when killed outright (unfinished tables, parts of
     a JSONL output): it unwinds, each writer removes what it has not finished, and it exits
     with 143. The daemon's SIGTERM is its orderly stop instead (:func:`stop_on_signals`).
+    The handler before is back when the block ends.
     """
 
     def on_sigterm(signum: int, frame: object) -> None:
         raise Terminated
 
-    signal.signal(signal.SIGTERM, on_sigterm)
+    before = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
 
 
 def interrupted(done: str, err: KeyboardInterrupt | None = None) -> int:

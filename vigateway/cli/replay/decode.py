@@ -75,7 +75,11 @@ def add_parser(
 
 
 def _run(args: argparse.Namespace) -> int:
-    terminate_as_interrupt()  # no unfinished table or JSONL part left behind by a kill
+    with terminate_as_interrupt():  # no unfinished table or JSONL part left behind by a kill
+        return _decode(args)
+
+
+def _decode(args: argparse.Namespace) -> int:
     from vigateway.replay.fleet import default_jobs, expand_logs, tasks_of  # noqa: PLC0415
 
     db = load_dbc(args.dbc, strict=False)
