@@ -31,7 +31,9 @@ from .vm import EMULATION_SLOW, kernel_image
 
 VENV = ROOT / "build" / "systemd-venv"
 EXIT = re.compile(rb"vigateway-systemd-tier-exit (\d+)")
-BOOT_TIMEOUT_S = 900
+BOOT_TIMEOUT_S = 1800
+"""Boot to the rescue shell under emulation: 1 min 45 s in earlier runs, 13 min in one run here
+(the machine's emulation speed varies a lot); CI's 90 minutes hold the tier at its limits."""
 TIER_TIMEOUT_S = 2400
 
 
