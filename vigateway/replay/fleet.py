@@ -141,7 +141,7 @@ def decode_log(
 
     from vigateway.replay.decoder import Decoder  # noqa: PLC0415
     from vigateway.replay.logs import Frames  # noqa: PLC0415
-    from vigateway.replay.output import arrow_table, dictionaries  # noqa: PLC0415
+    from vigateway.replay.output import ArrowTables  # noqa: PLC0415
 
     decoder = Decoder(
         _database(str(dbc)),
@@ -150,10 +150,10 @@ def decode_log(
     )
     parts: list[pa.Table] = []
     lines: list[Any] = []
+    tables = ArrowTables()
     for batch in Frames([str(path)], strict=False, progress=False):
-        shared = dictionaries(batch)
-        for d in decoder.decode(batch):
-            table = arrow_table(batch, d, shared)
+        decoded = decoder.decode(batch)
+        for d, table in zip(decoded, tables(batch, decoded), strict=True):
             parts.append(table.add_column(5, "message", pa.array([d.message] * len(d.rows))))
             lines.append(batch.line[d.rows])
     if not parts:

@@ -257,7 +257,7 @@ class TableWriter:
         self._kind = kind
         self._part = part
         self._common_metadata = common_metadata and kind == "parquet"
-        self._writers: dict[str, Any] = {}
+        self._writers: dict[str, _TableFile] = {}
         self._schemas: dict[str, pa.Schema] = {}
         # Files are written in threads (pyarrow lets go of the GIL) while the next chunk is
         # parsed and decoded; at most a few batches wait, so memory stays bounded. Each message
@@ -273,12 +273,12 @@ class TableWriter:
         # writer thread: fewer row groups (their metadata stays in memory until the file closes).
         self._buffered: dict[str, list[pa.Table]] = {}
         self._buffered_rows = 0
+        self._tables = ArrowTables()
 
     def write(self, batch: FrameBatch, decoded: list[Decoded]) -> None:
         """The frames of one batch, appended to each message's table."""
-        shared = dictionaries(batch)
-        for d in decoded:
-            self._buffered.setdefault(d.message, []).append(arrow_table(batch, d, shared))
+        for d, table in zip(decoded, self._tables(batch, decoded), strict=True):
+            self._buffered.setdefault(d.message, []).append(table)
             self._buffered_rows += len(d.rows)
         if self._buffered_rows >= _FLUSH_ROWS:
             self._flush()
@@ -308,13 +308,7 @@ class TableWriter:
             path = table_path(self._out, message, self._part, self._kind)
             try:
                 path.parent.mkdir(exist_ok=True)
-                self._writers[message] = (
-                    # Dictionary pages for the channel only: on signals they cost three times
-                    # the writing time for little space (snappy takes the repetition).
-                    pq.ParquetWriter(path, schema, use_dictionary=["log", "channel"])
-                    if self._kind == "parquet"
-                    else pacsv.CSVWriter(path, schema)
-                )
+                self._writers[message] = _TableFile(path, schema, self._kind)
             except (OSError, pa.ArrowException) as err:
                 raise OutputError(f"{path}: cannot write: {err}") from err
         elif table.schema != schema:
@@ -328,21 +322,18 @@ class TableWriter:
     def close(self) -> None:
         """Finish every table; a failure is an OutputError, and no unfinished file is left."""
         self._flush()
+        # Each thread closes its own files once its last tables are written (a footer each:
+        # in the main thread one after another, they were a third of the run's last tenth).
+        closing = [pool.submit(self._close_own, k) for k, pool in enumerate(self._pools)]
         try:
             while self._pending:
                 self._pending.popleft().result()
+            failed = [f for future in closing for f in future.result()]
         except BaseException:
             self.abort()
             raise
         for pool in self._pools:
             pool.shutdown()
-        failed: list[str] = []
-        for message, writer in self._writers.items():
-            try:
-                writer.close()
-            except (OSError, pa.ArrowException) as err:
-                failed.append(f"{message}: {err}")
-                self._remove(message)
         if failed:
             msg = f"{self._out}: cannot write: {failed[0]} (unfinished tables removed)"
             raise OutputError(msg)
@@ -352,6 +343,20 @@ class TableWriter:
                 for message, schema in self._schemas.items()
             }
             write_common_metadata(self._out, known)
+
+    def _close_own(self, pool: int) -> list[str]:
+        """Close the files of one writer thread; the failures (their files removed)."""
+        failed: list[str] = []
+        for message, owner in self._owner.items():
+            writer = self._writers.get(message)
+            if owner != pool or writer is None:
+                continue
+            try:
+                writer.close()
+            except (OSError, pa.ArrowException) as err:
+                failed.append(f"{message}: {err}")
+                self._remove(message)
+        return failed
 
     def abort(self) -> None:
         """Give up after an error: every table is unfinished, none is left behind."""
@@ -372,6 +377,38 @@ class TableWriter:
             path.parent.rmdir()  # only if it is empty: another part may be there
 
 
+class _TableFile:
+    """A message's open table file: its writer over a buffered stream.
+
+    Buffered: the Parquet writer writes each page of each column with a call of its own (a
+    system call each, unbuffered: a sixth of the writing time of a DBC of 146 messages).
+    """
+
+    def __init__(self, path: Path, schema: pa.Schema, kind: Literal["csv", "parquet"]) -> None:
+        self._sink = pa.BufferedOutputStream(pa.OSFile(str(path), "wb"), 1 << 16)
+        try:
+            self._writer: Any = (
+                # Dictionary pages for the channel only: on signals they cost three times
+                # the writing time for little space (snappy takes the repetition).
+                pq.ParquetWriter(self._sink, schema, use_dictionary=["log", "channel"])
+                if kind == "parquet"
+                else pacsv.CSVWriter(self._sink, schema)
+            )
+        except BaseException:
+            self._sink.close()
+            raise
+
+    def write_table(self, table: pa.Table) -> None:
+        self._writer.write_table(table)
+
+    def close(self) -> None:
+        """The footer written and the file closed (both, whatever fails first)."""
+        try:
+            self._writer.close()
+        finally:
+            self._sink.close()
+
+
 def dictionaries(batch: FrameBatch) -> tuple[pa.Array, pa.Array]:
     """The batch's channel names and its log's name as Arrow arrays.
 
@@ -380,31 +417,52 @@ def dictionaries(batch: FrameBatch) -> tuple[pa.Array, pa.Array]:
     return strings(batch.channels), strings([batch.log])
 
 
-def arrow_table(
-    batch: FrameBatch, d: Decoded, shared: tuple[pa.Array, pa.Array] | None = None
-) -> pa.Table:
-    """One message's decoded frames of a batch as a table: the leading columns, the signals.
+class ArrowTables:
+    """Decoded frames as Arrow tables: the leading columns, then the signals, per message.
 
-    ``shared``: the batch's :func:`dictionaries` (made once for all its messages).
+    The leading columns are made once for the whole batch, in the order of its messages'
+    rows, and each message's table takes a slice of them (a table per message per batch: with
+    a DBC of many messages, each call per table counted; this way a batch's tables take less
+    than half the time).
     """
-    names, log = shared if shared is not None else dictionaries(batch)
-    codes = from_numpy(batch.channel[d.rows].astype(np.int32, copy=False))
-    logs = pa.DictionaryArray.from_arrays(from_numpy(np.zeros(len(d.rows), np.int32)), log)
-    t = batch.t[d.rows]
-    arrays = [
-        logs,
-        pa.DictionaryArray.from_arrays(codes, names),
-        from_numpy(batch.arbitration_id[d.rows].astype(np.uint32, copy=False)),
-        timestamps(t, None if batch.t_ns is None else batch.t_ns[d.rows]),
-        from_numpy(t.astype(np.float64, copy=False)),
-    ]
-    fields = [pa.field(name, array.type) for name, array in zip(LEADING, arrays, strict=True)]
-    for name, column in d.columns.items():
-        mask = d.present.get(name)
-        array = _arrow(column, None if mask is None else ~mask)
-        arrays.append(array)
-        fields.append(pa.field(column_name(name), array.type))
-    return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+    def __init__(self) -> None:
+        self._names: dict[tuple[str, ...], list[str]] = {}
+
+    def __call__(self, batch: FrameBatch, decoded: list[Decoded]) -> list[pa.Table]:
+        """A table per decoded message, in the order given."""
+        if not decoded:
+            return []
+        rows = np.concatenate([d.rows for d in decoded])
+        names, log = dictionaries(batch)
+        t = batch.t[rows]
+        codes = from_numpy(batch.channel[rows].astype(np.int32, copy=False))
+        leading = [
+            pa.DictionaryArray.from_arrays(from_numpy(np.zeros(len(rows), np.int32)), log),
+            pa.DictionaryArray.from_arrays(codes, names),
+            from_numpy(batch.arbitration_id[rows].astype(np.uint32, copy=False)),
+            timestamps(t, None if batch.t_ns is None else batch.t_ns[rows]),
+            from_numpy(t.astype(np.float64, copy=False)),
+        ]
+        tables = []
+        start = 0
+        for d in decoded:
+            n = len(d.rows)
+            arrays = [a.slice(start, n) for a in leading]
+            start += n
+            for name, column in d.columns.items():
+                mask = d.present.get(name)
+                arrays.append(_arrow(column, None if mask is None else ~mask))
+            tables.append(pa.Table.from_arrays(arrays, names=self._columns(d)))
+        return tables
+
+    def _columns(self, d: Decoded) -> list[str]:
+        """The names of a message's columns (the same batch after batch: made once)."""
+        signals = tuple(d.columns)
+        names = self._names.get(signals)
+        if names is None:
+            names = self._names[signals] = [*LEADING, *(column_name(n) for n in signals)]
+        return names
 
 
 def _arrow(column: np.ndarray[Any, Any], nulls: np.ndarray[Any, Any] | None) -> pa.Array:
