@@ -85,6 +85,9 @@ def test_parquet_that_cannot_be_finished_is_not_left_behind(tmp_path: Path) -> N
     assert "Traceback" not in proc.stderr
     for table in out.rglob("*.parquet"):  # whatever is left is a whole Parquet file
         pq.read_table(table)
+    # No schema of the dataset for tables that are not there, and nothing staged left.
+    assert not (out / "_common_metadata").exists()
+    assert not [p.name for p in out.rglob(".*")]
 
 
 def test_a_truncated_gz_keeps_the_frames_before_the_damage(

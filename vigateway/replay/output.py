@@ -268,6 +268,7 @@ class TableWriter:
             for k in range(_WRITERS)
         ]
         self._owner: dict[str, int] = {}
+        self._load = [0] * _WRITERS
         self._pending: deque[Future[None]] = deque()
         # Tables wait until some 300,000 rows are buffered, then go out together, written in the
         # writer thread: fewer row groups (their metadata stays in memory until the file closes).
@@ -287,24 +288,42 @@ class TableWriter:
         while len(self._pending) > _WRITERS:
             self._pending.popleft().result()
         tables, self._buffered, self._buffered_rows = self._buffered, {}, 0
+        self._share_out(tables)
         shares: list[dict[str, list[pa.Table]]] = [{} for _ in self._pools]
         for message, parts in tables.items():
-            owner = self._owner.setdefault(message, len(self._owner) % len(self._pools))
-            shares[owner][message] = parts
+            shares[self._owner[message]][message] = parts
         for pool, share in zip(self._pools, shares, strict=True):
             if share:
                 self._pending.append(pool.submit(self._append_all, share))
 
+    def _share_out(self, tables: dict[str, list[pa.Table]]) -> None:
+        """The new messages' schemas (their first tables'), and their writer threads.
+
+        Each goes to the thread with the least work so far, the largest first (work: its
+        columns times its rows, and some 2,000 rows' worth a column for the column's own
+        costs), so that the threads' shares of the last tables, written once the log is read,
+        come out even.
+        """
+        new = []
+        for message, parts in tables.items():
+            if message not in self._owner:
+                self._schemas[message] = parts[0].schema
+                rows = sum(p.num_rows for p in parts)
+                new.append((parts[0].num_columns * (rows + 2000), message))
+        for work, message in sorted(new, reverse=True):
+            owner = self._load.index(min(self._load))
+            self._owner[message] = owner
+            self._load[owner] += work
+
     def _append_all(self, tables: dict[str, list[pa.Table]]) -> None:
         for message, parts in tables.items():
-            schema = self._schemas.get(message, parts[0].schema)
+            schema = self._schemas[message]
             same = [p if p.schema == schema else p.cast(schema) for p in parts]
             self._append(message, pa.concat_tables(same))
 
     def _append(self, message: str, table: pa.Table) -> None:
-        schema = self._schemas.get(message)
-        if schema is None:
-            schema = self._schemas[message] = table.schema
+        schema = self._schemas[message]
+        if message not in self._writers:
             path = table_path(self._out, message, self._part, self._kind)
             try:
                 path.parent.mkdir(exist_ok=True)
@@ -325,24 +344,30 @@ class TableWriter:
         # Each thread closes its own files once its last tables are written (a footer each:
         # in the main thread one after another, they were a third of the run's last tenth).
         closing = [pool.submit(self._close_own, k) for k, pool in enumerate(self._pools)]
+        staged = self._out / f".{COMMON_METADATA}.{self._part}"
         try:
+            if self._common_metadata:
+                # Meanwhile the dataset's schema, beside: in place once every table is whole.
+                known = {
+                    table_path(self._out, message, self._part, self._kind): schema
+                    for message, schema in self._schemas.items()
+                }
+                write_common_metadata(self._out, known, staged)
             while self._pending:
                 self._pending.popleft().result()
             failed = [f for future in closing for f in future.result()]
+            if failed:
+                msg = f"{self._out}: cannot write: {failed[0]} (unfinished tables removed)"
+                raise OutputError(msg)
+            if staged.exists():
+                os.replace(staged, self._out / COMMON_METADATA)
         except BaseException:
+            with contextlib.suppress(OSError):
+                staged.unlink()
             self.abort()
             raise
         for pool in self._pools:
             pool.shutdown()
-        if failed:
-            msg = f"{self._out}: cannot write: {failed[0]} (unfinished tables removed)"
-            raise OutputError(msg)
-        if self._common_metadata:
-            known = {
-                table_path(self._out, message, self._part, self._kind): schema
-                for message, schema in self._schemas.items()
-            }
-            write_common_metadata(self._out, known)
 
     def _close_own(self, pool: int) -> list[str]:
         """Close the files of one writer thread; the failures (their files removed)."""
@@ -534,26 +559,28 @@ COMMON_METADATA = "_common_metadata"
 
 
 def write_common_metadata(
-    out: Path, known: dict[Path, pa.Schema] | None = None
+    out: Path, known: dict[Path, pa.Schema] | None = None, to: Path | None = None
 ) -> pa.Schema | None:
     """The dataset's schema, every table's columns and ``message``, as ``OUT/_common_metadata``.
 
     Engines that take a dataset's schema from its first file (pyarrow.dataset, pandas, Polars)
     read every message's signals with it; types that differ between messages are promoted
     (an integer signal and a float one of the same name: float). None when no table is there.
-    ``known``: the schemas of the files just written (the others are read from their footers).
+    ``known``: the schemas of the files just written or being written (the others are read from
+    their footers); ``to``: where to write it (``OUT/_common_metadata`` unless given).
     """
     known = known or {}
-    paths = sorted(out.glob("message=*/*.parquet"))
+    paths = sorted({*out.glob("message=*/*.parquet"), *known})
     schemas = [known[p] if p in known else pq.read_schema(p) for p in paths]
     if not schemas:
         return None
     schema = pa.unify_schemas(schemas, promote_options="permissive")
     schema = schema.append(pa.field("message", pa.string())).remove_metadata()
+    to = out / COMMON_METADATA if to is None else to
     try:
-        pq.write_metadata(schema, out / COMMON_METADATA)
+        pq.write_metadata(schema, to)
     except OSError as err:
-        raise OutputError(f"{out / COMMON_METADATA}: cannot write: {err.strerror or err}") from err
+        raise OutputError(f"{to}: cannot write: {err.strerror or err}") from err
     return schema
 
 
