@@ -406,11 +406,12 @@ class _TableFile:
     """A message's open table file: its writer over a buffered stream.
 
     Buffered: the Parquet writer writes each page of each column with a call of its own (a
-    system call each, unbuffered: a sixth of the writing time of a DBC of 146 messages).
+    system call each, unbuffered: a sixth of the writing time of a DBC of 146 messages). 32 KiB
+    a file open (16 to 64 KiB gave the same gain): a DBC of 1,000 messages, 32 MB.
     """
 
     def __init__(self, path: Path, schema: pa.Schema, kind: Literal["csv", "parquet"]) -> None:
-        self._sink = pa.BufferedOutputStream(pa.OSFile(str(path), "wb"), 1 << 16)
+        self._sink = pa.BufferedOutputStream(pa.OSFile(str(path), "wb"), 1 << 15)
         try:
             self._writer: Any = (
                 # Dictionary pages for the channel only: on signals they cost three times
