@@ -17,10 +17,12 @@ here, where there is a network, with the README's ``python3 -m venv`` and ``pip 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -107,12 +109,16 @@ def main() -> int:
     start = time.monotonic()
     env = {**os.environ, "PATH": path}
     pipe, out = subprocess.PIPE, subprocess.STDOUT
-    with subprocess.Popen(vm, env=env, stdin=pipe, stdout=pipe, stderr=out) as proc:
+    # A session of its own: on a timeout the whole group goes, qemu with vng (killing vng alone
+    # left qemu running, and using the cores, after the tier had given up).
+    with subprocess.Popen(
+        vm, env=env, stdin=pipe, stdout=pipe, stderr=out, start_new_session=True
+    ) as proc:
         try:
             code = converse(proc, inside)
         finally:
-            if proc.poll() is None:
-                proc.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
     print(f"systemd tier: exit status {code} in {time.monotonic() - start:.0f} s", file=sys.stderr)
     return 1 if code is None else code
 
