@@ -14,6 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vigateway.replay.candump import read_candump
+from vigateway.replay.decoder import Decoder
+from vigateway.replay.frames import batch_of
 
 from .exact import compare
 
@@ -139,3 +141,54 @@ def test_random_dbcs_with_random_frames(layout: tuple[str, int], payloads: list[
         for p in payloads
     ]
     compare(db, frames)
+
+
+# --- ids: standard, extended, unknown, in one batch ------------------------------------------
+
+
+@st.composite
+def _ids_and_frames(draw: st.DrawFn) -> tuple[str, list[can.Message]]:
+    """A DBC of standard and extended messages, and frames of their ids and of others.
+
+    Extended ids at or below 0x7FF, standard frames with ids above it (cantools reads those as
+    extended), ids next to the known ones: every path of the lookup.
+    """
+    standard = draw(st.lists(st.integers(0, 0x7FF), max_size=4, unique=True))
+    extended = draw(st.lists(st.integers(0, 0x1FFFFFFF), max_size=4, unique=True))
+    messages = [(i, False) for i in standard] + [(i, True) for i in extended]
+    lines = [
+        f'BO_ {i | (0x80000000 if ext else 0)} M{k}: 8 X\n SG_ S{k} : 0|16@1+ (1,{k}) [0|0] "" X'
+        for k, (i, ext) in enumerate(messages)
+    ]
+    text = 'VERSION ""\nBU_: X\n' + "\n\n".join(lines) + "\n"
+    near = [i + d for i, _ in messages for d in (-1, 1) if 0 <= i + d <= 0x1FFFFFFF]
+    ident = st.sampled_from([i for i, _ in messages] + near) if messages else st.just(0)
+    frame = st.builds(
+        lambda i, ext, data: can.Message(arbitration_id=i, is_extended_id=ext, data=data),
+        ident | st.integers(0, 0x1FFFFFFF),
+        st.booleans(),
+        st.binary(min_size=8, max_size=8),
+    )
+    return text, draw(st.lists(frame, min_size=1, max_size=40))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_ids_and_frames())
+def test_frames_find_their_message_as_cantools_does(
+    case: tuple[str, list[can.Message]],
+) -> None:
+    text, frames = case
+    try:
+        db = cantools.database.load_string(text, "dbc", strict=False)
+    except Exception:  # two messages of one key: not a test case
+        return
+    compare(db, frames)
+    decoder = Decoder(db)
+    decoder.decode(batch_of(frames))
+    unknown = 0
+    for f in frames:
+        try:
+            db.get_message_by_frame_id(f.arbitration_id, f.is_extended_id)
+        except KeyError:
+            unknown += 1
+    assert decoder.counts["unknown_id"] == unknown

@@ -164,6 +164,13 @@ class Decoder:
         self.strict_length = strict_length
         """Refuse frames longer than their message too (as the ``cantools decode`` CLI does)."""
         self._chosen = {_key(m.frame_id, m.is_extended_frame): m for m in chosen}
+        self._keys = np.array(sorted(self._chosen), np.uint64)
+        # A standard id's code (its key's place in ``_keys``; len(_keys): none has it).
+        self._standard = np.full(
+            0x800, len(self._keys), np.uint16 if len(self._keys) < 2**16 - 1 else np.intp
+        )
+        standard = self._keys[self._keys < 0x800]
+        self._standard[standard] = np.arange(len(standard))
         self.messages: dict[int, _Message] = {}
         """The messages compiled so far: each on its first frame (a short log of a large DBC
         compiles a few of its hundreds)."""
@@ -181,32 +188,47 @@ class Decoder:
         ids = batch.arbitration_id.astype(np.uint64)
         ids = np.where(batch.is_extended | (ids > 0x7FF), ids | np.uint64(_EXTENDED), ids)
         rows_all = np.flatnonzero(plain)
-        # Group the frames by id: the few distinct ids as small codes, sorted by radix.
-        distinct, codes = np.unique(ids[rows_all], return_inverse=True)
-        key = codes.astype(np.uint16) if len(distinct) < 2**16 else codes
-        perm = np.argsort(key, kind="stable")
-        order = rows_all[perm]
-        cuts = np.flatnonzero(np.diff(key[perm])) + 1
+        # Group the frames by message: each frame's place among the chosen messages' sorted
+        # keys (one past the last: none has its id), sorted by radix.
+        codes = self._codes(ids[rows_all])
+        order = rows_all[np.argsort(codes, kind="stable")]
+        sizes = np.bincount(codes, minlength=len(self._keys) + 1)
+        ends = np.cumsum(sizes).tolist()
+        self.counts["unknown_id"] += int(sizes[-1])
         out: list[Decoded] = []
-        known = 0
         # Each frame's first 8 bytes as one 64-bit word, for the whole batch at once: a
         # message's frames are then a gather of words (a gather of rows of bytes, per message,
         # took 70 us of its 180 with a DBC of 146 messages).
         words = np.ascontiguousarray(batch.data[:, :8]).view("<u8").ravel()
-        for rows in np.split(order, cuts) if len(order) else []:
-            message = self._compiled(int(ids[rows[0]]))
-            if message is None:
-                continue
-            known += len(rows)
-            decoded = self._message(message, batch, rows, words)
+        for code in np.flatnonzero(sizes[:-1]).tolist():
+            rows = order[ends[code] - int(sizes[code]) : ends[code]]
+            decoded = self._message(self._compiled(int(self._keys[code])), batch, rows, words)
             if decoded is not None:
                 out.append(decoded)
-        self.counts["unknown_id"] += len(order) - known
         return out
 
-    def _compiled(self, key: int) -> _Message | None:
+    def _codes(self, ids: npt.NDArray[np.uint64]) -> npt.NDArray[Any]:
+        """Each id's place among the chosen messages' sorted keys; one past the last: unknown.
+
+        Standard ids by a table of 2,048 (one gather: ``np.unique`` sorted the 64-bit ids, 5.8
+        ms a chunk of 190,000 frames), extended ones by a binary search of the keys.
+        """
+        keys, table = self._keys, self._standard
+        standard = ids < len(table)
+        if standard.all():
+            return table[ids]
+        codes = np.full(len(ids), len(keys), table.dtype)
+        codes[standard] = table[ids[standard]]
+        extended = np.flatnonzero(~standard)
+        if len(keys):
+            at = np.searchsorted(keys, ids[extended])
+            found = keys[np.minimum(at, len(keys) - 1)] == ids[extended]
+            codes[extended[found]] = at[found]
+        return codes
+
+    def _compiled(self, key: int) -> _Message:
         message = self.messages.get(key)
-        if message is None and key in self._chosen:
+        if message is None:
             message = self.messages[key] = _Message(self._chosen[key])
         return message
 
@@ -333,12 +355,15 @@ def _raw(s: _Signal, word: npt.NDArray[np.uint64]) -> Column:
     if s.signed:
         if s.length == 64:
             return bits.view(np.int64)
-        value = bits.astype(np.int64)
-        negative = (bits >> np.uint64(s.length - 1)) & np.uint64(1)
-        return value - (negative.astype(np.int64) << np.int64(s.length))
+        # Two's complement: (b ^ 2**(L-1)) - 2**(L-1) is b - 2**L where the sign bit is set,
+        # b where it is not, modulo 2**64: as int64, the signed value.
+        sign = np.uint64(1 << (s.length - 1))
+        bits ^= sign
+        bits -= sign
+        return bits.view(np.int64)
     if s.length == 64:
         return bits
-    return bits.astype(np.int64)
+    return bits.view(np.int64)  # below 2**63: the same bits as int64
 
 
 def _scaled(s: _Signal, raw: Column) -> Column:  # noqa: PLR0911 (one per conversion kind)
@@ -362,4 +387,7 @@ def _scaled(s: _Signal, raw: Column) -> Column:  # noqa: PLR0911 (one per conver
             product = raw * np.int64(scale)
             return product.astype(np.float64) + float(offset)
         return np.array([float(int(v) * scale) + offset for v in raw.tolist()], np.float64)
-    return raw.astype(np.float64) * float(scale) + float(offset)
+    # The int64 -> float64 conversion inside the product (as astype does it), one pass fewer.
+    scaled = np.multiply(raw, float(scale), dtype=np.float64)
+    scaled += float(offset)
+    return scaled
