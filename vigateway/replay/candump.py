@@ -25,7 +25,6 @@ from typing import BinaryIO, Protocol, TypeVar
 
 import numpy as np
 import numpy.typing as npt
-from numpy.lib.stride_tricks import as_strided
 
 from vigateway.errors import VigatewayError
 from vigateway.replay.frames import MAX_NS_SECONDS, RX, TX, BadLine, FrameBatch, empty_batch
@@ -304,11 +303,12 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
         template = _template_of(buf, starts, ends, rows)
         if template is None:
             continue
-        # Every line of the group at once, through a view of the chunk whose row k is the
-        # ``width`` bytes from offset k (one gather of whole rows, 3.4 times faster here than
-        # the character-by-character gathers it replaced).
-        rows_at = as_strided(a, (len(a) - width + 1, width), (1, 1), writeable=False)
-        g = rows_at[starts[rows]]
+        # Every line of the group at once, through a view of the chunk whose item k is the
+        # ``width`` bytes from offset k: one gather of whole lines, a copy each (3.4 times
+        # faster than gathers character by character; as items of ``width`` bytes, not rows of
+        # bytes, twice as fast again).
+        items = np.ndarray((len(a) - width + 1,), np.dtype((np.void, width)), buf, 0, (1,))
+        g = items[starts[rows]].view(np.uint8).reshape(len(rows), width)
         hexed = _hex_fields(g, template)
         # The fields before the id column by column (all of them where the hex was not read).
         m = np.ascontiguousarray((g if hexed is None else g[:, : template.hsh + 1]).T)
