@@ -317,7 +317,7 @@ def _merge(a: Decoded, b: Decoded) -> Decoded:
     n_a, n_b = len(a.rows), len(b.rows)
     columns: dict[str, Column] = {}
     present: dict[str, npt.NDArray[np.bool_]] = {}
-    for name in a.columns.keys() | b.columns.keys():
+    for name in [*a.columns, *(n for n in b.columns if n not in a.columns)]:  # signal order
         ca = a.columns.get(name, np.zeros(n_a, np.int64))
         cb = b.columns.get(name, np.zeros(n_b, np.int64))
         if ca.dtype != cb.dtype:
