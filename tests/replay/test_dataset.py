@@ -8,15 +8,19 @@ python-can's reader and cantools' ``decode_message`` give for the same logs.
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import can
 import cantools
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from vigateway.cli import main
+from vigateway.replay.output import write_common_metadata
 
 from .logs import REALDATA, vehicle_log
 
@@ -102,7 +106,6 @@ def test_pyarrow_pandas_and_polars_read_it_with_its_schema(
     dataset: tuple[Path, list[Path], Path, str],
 ) -> None:
     import pyarrow.dataset as ds  # noqa: PLC0415
-    import pyarrow.parquet as pq  # noqa: PLC0415
 
     out, logs, dbc, signal = dataset
     counts, low, high = _cantools(logs, dbc, signal)
@@ -156,3 +159,28 @@ def test_timestamps_of_doubles_outside_the_nanosecond_range_are_null() -> None:
     got = timestamps(np.array([1.5, np.nan, 1e300, -1e12, -np.inf]), None)
     assert got.null_count == 4
     assert got.cast("int64").to_pylist() == [1_500_000_000, None, None, None, None]
+
+
+def test_the_dataset_schema_passes_over_a_table_folder_removed_while_it_lists(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The schema is written beside the writer threads, which remove an unfinished table's
+    folder: one that goes away between the listing of the dataset and its own is skipped."""
+    kept = tmp_path / "message=Kept" / "part-0.parquet"
+    kept.parent.mkdir()
+    pq.write_table(pa.table({"t": [1.0], "speed": [2.0]}), kept)
+    gone = tmp_path / "message=Gone"
+    gone.mkdir()
+    (gone / "part-0.parquet").write_bytes(b"")  # a table being written: no footer yet
+    scandir = os.scandir
+
+    def racing(path: Any = ".") -> Any:
+        if str(path) == str(gone):
+            (gone / "part-0.parquet").unlink()
+            gone.rmdir()  # as a writer thread's failure does
+        return scandir(path)
+
+    monkeypatch.setattr(os, "scandir", racing)
+    schema = write_common_metadata(tmp_path)
+    assert schema is not None
+    assert schema.names == ["t", "speed", "message"]

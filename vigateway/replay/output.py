@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import glob
 import math
 import os
 import re
@@ -571,7 +572,10 @@ def write_common_metadata(
     their footers); ``to``: where to write it (``OUT/_common_metadata`` unless given).
     """
     known = known or {}
-    paths = sorted({*out.glob("message=*/*.parquet"), *known})
+    # The glob module, not Path.glob: it passes over a folder that goes away while it lists
+    # (a writer thread removes an unfinished table's folder while this runs beside it).
+    pattern = os.path.join(glob.escape(str(out)), "message=*", "*.parquet")
+    paths = sorted({*map(Path, glob.glob(pattern)), *known})
     schemas = [known[p] if p in known else pq.read_schema(p) for p in paths]
     if not schemas:
         return None
