@@ -178,10 +178,7 @@ def test_frames_find_their_message_as_cantools_does(
     case: tuple[str, list[can.Message]],
 ) -> None:
     text, frames = case
-    try:
-        db = cantools.database.load_string(text, "dbc", strict=False)
-    except Exception:  # two messages of one key: not a test case
-        return
+    db = cantools.database.load_string(text, "dbc", strict=False)
     compare(db, frames)
     decoder = Decoder(db)
     decoder.decode(batch_of(frames))
