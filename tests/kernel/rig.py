@@ -59,12 +59,22 @@ def tier_config(workdir: Path) -> Path:
     slower, and a 20 ms report more than 60 ms late (three cycles: stale, a critical stop) or
     a command gap over 200 ms happens every minute or so with no fault at all
     (``bench/soak_vcan.py``). The tier tests the kernel's paths, not the VM's timing: there,
-    every report's deadline and the command timeout are ``SLOW`` times longer.
+    every report's deadline and the command timeout are ``SLOW`` times longer, and so is the
+    engage's debounce: the "disabled" reports the gateway may still read after its enable went
+    out (three at 20 ms on a real machine; under emulation its reading lags further behind the
+    vehicle's reports, and an engage was refused now and then with no fault at all).
     """
     if SLOW == 1:
         return VCAN0
     reference = ROOT / "vigateway" / "platforms" / "mappings" / "reference.toml"
     head, *reports = reference.read_text().split("[[rx]]\n")
+    head, debounced = re.subn(
+        r"^dbw_debounce = (\d+)$",
+        lambda m: f"dbw_debounce = {round(int(m[1]) * SLOW)}",
+        head,
+        flags=re.MULTILINE,
+    )
+    assert debounced == 1, "the reference mapping's dbw_debounce line has moved"
     stretched = [
         re.sub(
             r"^cycle_ms = (\d+)$",
