@@ -12,13 +12,19 @@ import resource
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
+import cantools
 import pyarrow.parquet as pq
 import pytest
 
 from tests.platforms.rig import ROOT
 from vigateway.cli import main
+from vigateway.replay import output
+from vigateway.replay.candump import read_candump
+from vigateway.replay.decode import decode_logs
+from vigateway.replay.output import OutputError
 
 from .logs import vehicle_log
 
@@ -105,3 +111,25 @@ def test_a_truncated_gz_keeps_the_frames_before_the_damage(
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(rows) > len(lines) // 3
     assert len(rows) < len(lines)
+
+
+def test_a_table_that_fails_in_the_last_flush_leaves_no_unfinished_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A table whose file cannot be made, found out only when the run ends: the tables of the
+    other messages, open in the other writer thread, are removed too, and no thread is left."""
+    log = tmp_path / "drive.log"
+    vehicle_log(log, 8.0)
+    # Two chunks, each written as it comes (two writer threads: two tasks each); the close
+    # waits for the first chunk's tasks before it hands out the rest, and hears of the failure.
+    monkeypatch.setattr(output, "_FLUSH_ROWS", 1)
+    chunk = log.stat().st_size // 2 + 1
+    out = tmp_path / "tables"
+    blocked = out / "message=VEH_Odometry" / "part-0.parquet"
+    blocked.mkdir(parents=True)  # a folder where the table's file goes: it cannot be opened
+    frames = read_candump(log, chunk_bytes=chunk)
+    with pytest.raises(OutputError, match=r"VEH_Odometry.*cannot write"):
+        decode_logs(frames, cantools.database.load_file(DBC), "parquet", out)
+    assert [p for p in out.rglob("*.parquet") if p.is_file()] == []
+    assert not [p.name for p in out.rglob("*metadata*")]
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("replay-write")]

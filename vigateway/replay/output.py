@@ -341,12 +341,12 @@ class TableWriter:
 
     def close(self) -> None:
         """Finish every table; a failure is an OutputError, and no unfinished file is left."""
-        self._flush()
-        # Each thread closes its own files once its last tables are written (a footer each:
-        # in the main thread one after another, they were a third of the run's last tenth).
-        closing = [pool.submit(self._close_own, k) for k, pool in enumerate(self._pools)]
         staged = self._out / f".{COMMON_METADATA}.{self._part}"
         try:
+            self._flush()  # where an earlier table's failure may be heard of
+            # Each thread closes its own files once its last tables are written (a footer
+            # each: in the main thread one after another, a third of the run's last tenth).
+            closing = [pool.submit(self._close_own, k) for k, pool in enumerate(self._pools)]
             if self._common_metadata:
                 # Meanwhile the dataset's schema, beside: in place once every table is whole.
                 known = {
