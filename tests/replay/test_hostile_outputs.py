@@ -128,8 +128,9 @@ def test_a_table_that_fails_in_the_last_flush_leaves_no_unfinished_table(
     blocked = out / "message=VEH_Odometry" / "part-0.parquet"
     blocked.mkdir(parents=True)  # a folder where the table's file goes: it cannot be opened
     frames = read_candump(log, chunk_bytes=chunk)
+    before = set(threading.enumerate())
     with pytest.raises(OutputError, match=r"VEH_Odometry.*cannot write"):
         decode_logs(frames, cantools.database.load_file(DBC), "parquet", out)
     assert [p for p in out.rglob("*.parquet") if p.is_file()] == []
     assert not [p.name for p in out.rglob("*metadata*")]
-    assert not [t.name for t in threading.enumerate() if t.name.startswith("replay-write")]
+    assert not [t.name for t in set(threading.enumerate()) - before]  # the writers ended
