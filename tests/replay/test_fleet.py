@@ -224,3 +224,59 @@ def test_jsonl_parts_are_appended_in_task_order_whatever_order_they_end(tmp_path
         assert sorted(parts.iterdir()) == []  # each removed once appended
     assert out.read_bytes() == b"0\n1\n2\n"
     assert not parts.exists()
+
+
+def _fleet_with_a_damaged_log(tmp_path: Path) -> list[Path]:
+    """Three logs, the second a .gz cut at two thirds (the first longer: it ends later)."""
+    first, second, third = tmp_path / "a.log", tmp_path / "b.log", tmp_path / "c.log"
+    vehicle_log(first, 6.0, speed=3.0)
+    vehicle_log(second, 2.0, speed=6.0)
+    vehicle_log(third, 1.0, speed=9.0)
+    packed = tmp_path / "b.log.gz"
+    data = gzip.compress(second.read_bytes())
+    packed.write_bytes(data[: len(data) * 2 // 3])
+    second.unlink()
+    return [first, packed, third]
+
+
+@pytest.mark.parametrize("kind", ["jsonl", "parquet"])
+def test_a_damaged_log_in_processes_ends_the_run_as_in_one_process(
+    kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The logs before it whole, its frames before the damage, none after; then the error."""
+    logs = _fleet_with_a_damaged_log(tmp_path)
+    base = ["replay", "decode", *map(str, logs), "--dbc", str(DBC), "--no-progress"]
+    base += ["--format", kind]
+    outs = {jobs: tmp_path / f"out{jobs}" for jobs in ("1", "2")}
+    errors = {}
+    for jobs, out in outs.items():
+        assert main([*base, "--out", str(out), "--jobs", jobs]) == 2
+        errors[jobs] = capsys.readouterr().err.strip().splitlines()[-1]
+    assert errors["2"] == errors["1"]
+    assert "b.log.gz: cannot read past line" in errors["1"]
+    if kind == "jsonl":
+        assert outs["2"].read_bytes() == outs["1"].read_bytes()
+        lines = outs["1"].read_bytes()
+        assert b'"VelocityMps":3.0' in lines  # the first log (each drives at its own speed)
+        assert b'"VelocityMps":6.0' in lines  # the damaged one, up to the damage
+        assert b'"VelocityMps":9.0' not in lines  # the log after it
+        return
+    one, two = _read(outs["1"]), _read(outs["2"])
+    assert sorted(set(one.column("log").to_pylist())) == [str(logs[0]), str(logs[1])]
+    assert two.equals(one)
+    assert not [p.name for p in outs["2"].rglob(".*")]
+
+
+def test_a_bad_line_in_a_later_span_keeps_the_spans_before_it(tmp_path: Path) -> None:
+    """The spans before the bad line's whole, none after it; the dataset's schema written."""
+    log = tmp_path / "long.log"
+    _long_log(log, 3000, broken=2500)
+    out = tmp_path / "spans"
+    with pytest.raises(LogError, match=rf"{log}:2500: not a candump line"):
+        decode_fleet(
+            [log], str(DBC), out, "parquet", jobs=4, span_bytes=20_000, strict=True,
+            progress=False,
+        )  # fmt: skip
+    t = _read(out).column("t").to_pylist()
+    assert t == [1733000000 + k / 1000 for k in range(len(t))]  # the first lines, every one
+    assert 1000 < len(t) < 2499

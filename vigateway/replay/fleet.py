@@ -191,7 +191,9 @@ class LogResult:
 
 
 _progress: Any = None  # a worker's queue of bytes read (set in each worker process)
-_stop: Any = None  # the run's stop: set when it ends early (an error, an interrupt)
+_stop: Any = None  # the last task to go on (all of them, else): lowered when the run ends early
+_index = -1  # the task a worker is in
+_EVERY_TASK = 2**62
 _GRACE_S = 2.0
 """How long the tasks running when the run ends early have to see its stop."""
 
@@ -230,7 +232,7 @@ def _report(n: int) -> None:
     """Bytes read; and where the run has ended, the end of this task (a chunk at most later)."""
     if _progress is not None:
         _progress.put(n)
-    if _stop is not None and _stop.is_set():
+    if _stop is not None and _index > _stop.value:
         raise Stopped
 
 
@@ -252,8 +254,8 @@ class _Task:
 
 def _decode_one(task: _Task) -> LogResult:
     """One log (or span) into its own parts of the output (in a worker process)."""
-    global _busy  # noqa: PLW0603 (the worker's state, for its SIGTERM handler)
-    _busy = True
+    global _busy, _index  # noqa: PLW0603 (the worker's state, for its SIGTERM handler)
+    _busy, _index = True, task.index
     try:
         return _decode_task(task)
     finally:
@@ -312,13 +314,11 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
 
     context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
     sent: Any = context.Queue()
-    stop = context.Event()
+    stop = context.Value("q", _EVERY_TASK)
     total = sum(_size(p) for p in logs)
     tasks = tasks_of(logs, jobs, kind, span_bytes)
     if context.get_start_method() == "fork":
         _preload(dbc, kind)
-    left = Counter(i for i, _ in tasks)
-    results: dict[int, LogResult] = {}
     with contextlib.ExitStack() as stack:
         joined = stack.enter_context(_Joined(out)) if kind == "jsonl" else None
         if joined is None and out is None:
@@ -337,20 +337,14 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
         ours = [p for p in multiprocessing.active_children() if p not in others]
         bar = tqdm(total=total, unit="B", unit_scale=True, desc=f"{len(logs)} logs",
                    disable=not (progress and sys.stderr.isatty()), leave=False)  # fmt: skip
+        run = _Results(futures, joined, stop, on_log)
         pending = set(futures)
         try:
-            while pending:
+            while pending and not run.settled(pending):
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_EXCEPTION)
                 _drain(sent, bar.update)
                 for future in sorted(done, key=lambda f: futures[f][0]):
-                    k, i = futures[future]
-                    result = future.result()  # the first error ends the run, here
-                    if joined is not None:
-                        joined.done(k)
-                    results[i] = _add(results[i], result) if i in results else result
-                    left[i] -= 1
-                    if not left[i] and on_log is not None:
-                        on_log(results[i])
+                    run.take(future, pending)
         except BaseException:
             _stop_workers(stop, pending, ours)
             if joined is None and out is not None:
@@ -359,13 +353,75 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
         finally:
             _drain(sent, bar.update)
             bar.close()
+        if run.failed is not None:
+            last, error = run.failed
+            _stop_workers(stop, pending, ours)
+            if joined is None and out is not None:
+                _remove_parts(out, kind, (k for k, _ in futures.values() if k > last))
+                if kind == "parquet":
+                    write_common_metadata(out)  # of what is kept, as one process writes it
+            raise error
     if kind == "parquet" and out is not None:
         write_common_metadata(out)
-    return [results[i] for i in range(len(logs))]
+    return [run.results[i] for i in range(len(logs))]
+
+
+class _Results:
+    """The tasks' results, taken in task order as they end, and where a log error ends the run.
+
+    The first task, in order, that ends on a log error (a damaged .gz, a bad line with
+    ``--strict``) ends the run as one process does: its frames before the error are kept, the
+    tasks before it go on to their end, the tasks after it stop and leave nothing.
+    """
+
+    def __init__(
+        self,
+        futures: dict[Future[LogResult], tuple[int, int]],
+        joined: _Joined | None,
+        stop: Any,  # noqa: ANN401 (a multiprocessing Value)
+        on_log: Callable[[LogResult], None] | None,
+    ) -> None:
+        self.futures = futures
+        self.joined = joined
+        self.stop = stop
+        self.on_log = on_log
+        self.left = Counter(i for _, i in futures.values())
+        self.results: dict[int, LogResult] = {}
+        self.failed: tuple[int, LogError] | None = None
+        """The task that ended on the run's log error, and the error."""
+
+    def take(self, future: Future[LogResult], pending: set[Future[LogResult]]) -> None:
+        """A task has ended; any error but a log error ends the run here."""
+        k, i = self.futures[future]
+        if self.failed is not None and k > self.failed[0]:
+            return  # after the log error: not in the output
+        error = future.exception()
+        if isinstance(error, LogError):
+            self.failed = (k, error)
+            self.stop.value = k  # the tasks after it stop at their next chunk
+            for later in pending:
+                if self.futures[later][0] > k:
+                    later.cancel()
+            if self.joined is not None:
+                self.joined.end_at(k)
+                self.joined.done(k)
+            return
+        result = future.result()
+        if self.joined is not None:
+            self.joined.done(k)
+        self.results[i] = _add(self.results[i], result) if i in self.results else result
+        self.left[i] -= 1
+        if not self.left[i] and self.on_log is not None:
+            self.on_log(self.results[i])
+
+    def settled(self, pending: set[Future[LogResult]]) -> bool:
+        """Whether the run ends on its log error now: no task before it is still running."""
+        failed = self.failed
+        return failed is not None and all(self.futures[f][0] > failed[0] for f in pending)
 
 
 def _stop_workers(
-    stop: Any,  # noqa: ANN401 (a multiprocessing Event)
+    stop: Any,  # noqa: ANN401 (a multiprocessing Value: the last task to go on)
     pending: set[Future[LogResult]],
     workers: list[multiprocessing.process.BaseProcess],
 ) -> None:
@@ -376,7 +432,7 @@ def _stop_workers(
     (a log that is a pipe whose writer is silent) is killed; the parts of every task that
     did not finish are then removed by :func:`_remove_parts`.
     """
-    stop.set()
+    stop.value = -1
     for future in pending:
         future.cancel()
     wait(pending, timeout=_GRACE_S)
@@ -414,6 +470,7 @@ class _Joined:
         self._out = out
         self._name = str(out) if out is not None else "stdout"
         self._next = 0
+        self._last = _EVERY_TASK
         self._done: set[int] = set()
         self._stack = contextlib.ExitStack()
 
@@ -448,10 +505,14 @@ class _Joined:
         """Where task ``k`` writes its lines."""
         return self._parts / f"part-{k:05d}.jsonl"
 
+    def end_at(self, k: int) -> None:
+        """Task ``k``'s part is the last to be appended (the run ended on its log error)."""
+        self._last = k
+
     def done(self, k: int) -> None:
         """Task ``k`` is done: append every part that is next in order."""
         self._done.add(k)
-        while self._next in self._done:
+        while self._next in self._done and self._next <= self._last:
             part = self.part(self._next)
             try:
                 with part.open("rb") as f:
