@@ -81,8 +81,8 @@ def test_jobs_make_the_same_dataset_as_one_process(
     capsys.readouterr()
     assert main([*base, "--out", str(two), "--jobs", "2"]) == 0
     err = capsys.readouterr().err
-    for log in fleet:  # a line per log, then the summary over all
-        assert f"{log}: " in err
+    lines = [err.index(f"{log}: ") for log in fleet]  # a line per log, then the summary
+    assert lines == sorted(lines)  # in log order
     parts = sorted(p.name for p in (two / "message=VEH_Odometry").iterdir())
     assert parts == [f"part-{k:05d}.parquet" for k in range(4)]
     assert _read(one).equals(_read(two))
@@ -251,9 +251,11 @@ def test_a_damaged_log_in_processes_ends_the_run_as_in_one_process(
     errors = {}
     for jobs, out in outs.items():
         assert main([*base, "--out", str(out), "--jobs", jobs]) == 2
-        errors[jobs] = capsys.readouterr().err.strip().splitlines()[-1]
-    assert errors["2"] == errors["1"]
-    assert "b.log.gz: cannot read past line" in errors["1"]
+        errors[jobs] = capsys.readouterr().err
+    assert errors["2"].splitlines()[-1] == errors["1"].splitlines()[-1]
+    assert f"{logs[0]}: " in errors["2"]  # its line: it is in the output
+    assert f"{logs[2]}: " not in errors["2"]  # none: it is not
+    assert "b.log.gz: cannot read past line" in errors["1"].splitlines()[-1]
     if kind == "jsonl":
         assert outs["2"].read_bytes() == outs["1"].read_bytes()
         lines = outs["1"].read_bytes()

@@ -305,8 +305,8 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
     JSONL is one stream in log order (``out``: a file, None: stdout), as one process writes it:
     each task writes its own part next to the output, and the parts are appended in order as
     they are done (each removed once appended). Returns each log's counts, in the order given;
-    ``on_log`` hears each as it ends. ``span_bytes``: the least bytes of a span (see
-    :func:`cut_logs`).
+    ``on_log`` hears each, in that order, once it and the logs before it have ended.
+    ``span_bytes``: the least bytes of a span (see :func:`cut_logs`).
     """
     from tqdm import tqdm  # noqa: PLC0415
 
@@ -389,6 +389,7 @@ class _Results:
         self.results: dict[int, LogResult] = {}
         self.failed: tuple[int, LogError] | None = None
         """The task that ended on the run's log error, and the error."""
+        self._told = 0  # the logs told to ``on_log`` so far, in log order
 
     def take(self, future: Future[LogResult], pending: set[Future[LogResult]]) -> None:
         """A task has ended; any error but a log error ends the run here."""
@@ -411,8 +412,11 @@ class _Results:
             self.joined.done(k)
         self.results[i] = _add(self.results[i], result) if i in self.results else result
         self.left[i] -= 1
-        if not self.left[i] and self.on_log is not None:
-            self.on_log(self.results[i])
+        # Each log's line in log order (a log after a log error is never told of).
+        while self._told in self.results and not self.left[self._told]:
+            if self.on_log is not None:
+                self.on_log(self.results[self._told])
+            self._told += 1
 
     def settled(self, pending: set[Future[LogResult]]) -> bool:
         """Whether the run ends on its log error now: no task before it is still running."""

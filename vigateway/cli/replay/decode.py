@@ -125,7 +125,7 @@ def _fleet(  # noqa: PLR0913, PLR0917 (what _run worked out)
     messages: set[str] | None,
     signals: set[str] | None,
 ) -> int:
-    """Many logs in ``jobs`` processes: a line per log as it ends, then the summary."""
+    """Many logs in ``jobs`` processes: a line per log, in log order, then the summary."""
     from vigateway.replay.fleet import decode_fleet  # noqa: PLC0415
 
     def one(r: LogResult) -> None:
