@@ -43,6 +43,22 @@ from vigateway.messages import (
 from vigateway.sim.ecu import ENABLE_TIMEOUT_NS
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def readme_steps() -> list[str]:
+    """The README's "Install on a vehicle PC" block, one command per line."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Install on a vehicle PC", 1)[1]
+    block = section.split("```sh\n", 1)[1].split("```", 1)[0]
+    steps = []
+    for line in block.splitlines():
+        command = line.split("  #", 1)[0].strip()
+        if not command or (command.startswith("journalctl") and " -f" in command):
+            continue  # following the journal never ends
+        steps.append(command)
+    return steps
+
+
 VCAN0 = ROOT / "configs" / "vcan0.toml"
 DBC = ROOT / "dbc" / "vigateway_dbw.dbc"
 SLOW = float(os.environ.get("VIGATEWAY_KERNEL_SLOW", "1"))

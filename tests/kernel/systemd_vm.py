@@ -28,7 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-from .rig import ROOT
+from .rig import ROOT, readme_steps
 from .vm import EMULATION_SLOW, kernel_image
 
 VENV = ROOT / "build" / "systemd-venv"
@@ -40,14 +40,17 @@ TIER_TIMEOUT_S = 2400
 
 
 def build_venv() -> None:
-    """The README's ``python3 -m venv`` and ``pip install`` of this clone, into ``VENV``."""
+    """The README's steps that make the virtual environment (the lock, then the package), run
+    here with ``VENV`` for ``/opt/vigateway`` and this clone for its ``src``."""
     python = shutil.which("python3", path="/usr/bin:/bin") or "python3"
-    if not (VENV / "bin" / "python").exists():
-        subprocess.run([python, "-m", "venv", str(VENV)], check=True)
-    subprocess.run(
-        [str(VENV / "bin" / "python"), "-m", "pip", "install", "--quiet", "--upgrade", str(ROOT)],
-        check=True,
-    )
+    for step in readme_steps():
+        if "/opt/vigateway" not in step or not step.startswith(("python3 ", "/opt/vigateway/")):
+            continue
+        if step.startswith("python3 ") and (VENV / "bin" / "python").exists():
+            continue
+        here = step.replace("/opt/vigateway/src", str(ROOT)).replace("/opt/vigateway", str(VENV))
+        here = re.sub(r"^python3 ", f"{shlex.quote(python)} ", here)
+        subprocess.run(here + " --quiet" * ("pip install" in here), shell=True, check=True)  # noqa: S602 (the README's own commands)
 
 
 def converse(proc: subprocess.Popen[bytes], inside: str) -> int | None:

@@ -32,12 +32,11 @@ import pytest_asyncio
 
 from vigateway.link.client import GatewayClient
 
-from .rig import ROOT, SLOW, Process, moving, seconds, streaming, tier_config, vehicle
+from .rig import ROOT, SLOW, Process, moving, readme_steps, seconds, streaming, tier_config, vehicle
 
 pytestmark = [pytest.mark.kernel, pytest.mark.asyncio]
 
 UNIT = "vigateway@vcan0.service"
-README = ROOT / "README.md"
 VENV = Path(os.environ.get("VIGATEWAY_SYSTEMD_VENV", "/nonexistent"))
 """A virtual environment with vigateway installed from this clone (``systemd_vm.py`` builds it)."""
 EXPOSURE_GOAL = 2.0
@@ -87,24 +86,12 @@ def wait(what: str, condition: object, timeout: float) -> None:
         time.sleep(0.2)
 
 
-def readme_steps() -> list[str]:
-    """The README's install block, one command per line, for ``vcan0``."""
-    text = README.read_text()
-    section = text.split("## Install on a vehicle PC", 1)[1]
-    block = section.split("```sh\n", 1)[1].split("```", 1)[0]
-    steps = []
-    for line in block.splitlines():
-        command = line.split("  #", 1)[0].strip()
-        if not command or (command.startswith("journalctl") and " -f" in command):
-            continue  # following the journal never ends
-        steps.append(command)
-    return steps
-
-
 def for_vcan0(step: str, config: Path) -> str:
     """One of the README's steps, for ``vcan0`` in this VM (see the module's text)."""
+    if step.startswith("/opt/vigateway/bin/pip install"):
+        return ":"  # ran outside with the venv (below)
     if "python3 -m venv /opt/vigateway" in step:
-        # No network here: the same two commands ran outside; copy their result where the
+        # No network here: the venv's steps ran outside (systemd_vm.py); copy their result where the
         # README puts it and point its scripts at it.
         return (
             f"cp -a {VENV} /opt/vigateway && "

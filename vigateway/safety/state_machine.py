@@ -209,6 +209,18 @@ def _valid_report_value(name: str, value: object) -> bool:
     return value in _REPORT_VALUES[name]
 
 
+def _raises(on_violation: object) -> bool:
+    """Whether ``on_violation`` asks for exceptions; anything but the two modes is refused.
+
+    The parameter is typed as a ``Literal``, but callers that are not type-checked (a config
+    read at run time, a plugin) may pass any object, so the check takes it as one.
+    """
+    if on_violation not in ("warn", "raise"):
+        msg = f"on_violation must be 'warn' or 'raise', got {on_violation!r}"
+        raise ValueError(msg)
+    return on_violation == "raise"
+
+
 @dataclass(slots=True)
 class _Request:
     value: int | bool
@@ -230,11 +242,8 @@ class SafetyStateMachine:
         on_violation: Literal["warn", "raise"] = "warn",
         raise_on: frozenset[StateMachineReport] = PROBLEMATIC_REPORTS,
     ) -> None:
-        if on_violation not in ("warn", "raise"):
-            msg = f"on_violation must be 'warn' or 'raise', got {on_violation!r}"
-            raise ValueError(msg)
         self._config = config if config is not None else StateMachineConfig()
-        self._raise = on_violation == "raise"
+        self._raise = _raises(on_violation)
         self._raise_on = frozenset(raise_on)
         # Belief about the vehicle: the original starts in Drive, not ready, at rest.
         self._state = VehicleStateReport(gear=Gear.DRIVE)  # the report's default: NOT_READY
