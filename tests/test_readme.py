@@ -40,11 +40,13 @@ def test_readme_test_command_is_what_ci_runs() -> None:
     assert commands == [
         "make test",
         "make test-slow",
+        "make mutation-gate",
         "bash tests/kernel/install-vm.sh",
         "make test-kernel",
         "make test-systemd",
     ]
     assert "`make test-slow`" in readme
+    assert "`make mutation-gate`" in readme
     assert "`make test-kernel`" in readme
     assert "`make test-systemd`" in readme
 

@@ -1,7 +1,8 @@
 """Configuration files: TOML, validated with msgspec; a mistake names the file and the key.
 
 One file per deployment, with the sections ``[platform]`` (name, mapping, dbc), ``[bus]``
-(python-can interface, channel, bitrate, fd), ``[node]`` (features) and ``[safety]``. File names
+(python-can interface, channel, bitrate, fd), ``[node]`` (features), ``[safety]`` and
+``[envelope]`` (the dynamics envelope: each limit a number or ``[[speed, value], ...]``). File names
 are relative to the config file. The ``[safety]`` section sets the safety state machine: every
 key of :class:`~vigateway.safety.StateMachineConfig` (limits as inline tables
 ``{min = .., max = .., threshold = ..}``), plus ``on_violation`` and ``raise_on``. A key left out
@@ -31,6 +32,7 @@ from vigateway.safety import (
     StateMachineConfig,
     StateMachineReport,
 )
+from vigateway.safety.envelope import EnvelopeConfig, Schedule
 
 _Positive = Annotated[float, msgspec.Meta(gt=0)]
 
@@ -58,6 +60,28 @@ def _safety_fields() -> list[tuple[str, Any, Any]]:
 # defaults live in one place.
 SafetySection = msgspec.defstruct(
     "SafetySection", _safety_fields(), forbid_unknown_fields=True, frozen=True, kw_only=True
+)
+
+
+_SCHEDULE = float | list[tuple[float, float]]
+"""A number, or ``[[speed_mps, value], ...]`` breakpoints over the measured speed."""
+_ENVELOPE_SCALARS = ("transition_ms", "transition_above_mps", "raw_steer_rate_per_s")
+_NOT_IN_FILE = ("wheelbase_m",)  # the platform's ([platform] wheelbase_m or the mapping's)
+
+
+def _envelope_fields() -> list[tuple[str, Any, Any]]:
+    out: list[tuple[str, Any, Any]] = []
+    for f in fields(EnvelopeConfig):
+        if f.name in _NOT_IN_FILE:
+            continue
+        kind = float if f.name in _ENVELOPE_SCALARS else _SCHEDULE
+        out.append((f.name, kind | msgspec.UnsetType, msgspec.UNSET))
+    return out
+
+
+# Built from EnvelopeConfig, as SafetySection is from StateMachineConfig.
+EnvelopeSection = msgspec.defstruct(
+    "EnvelopeSection", _envelope_fields(), forbid_unknown_fields=True, frozen=True, kw_only=True
 )
 
 
@@ -258,6 +282,7 @@ class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     sim: SimSection = msgspec.field(default_factory=SimSection)
     ros2: Ros2Section = msgspec.field(default_factory=Ros2Section)
     safety: SafetySection = msgspec.field(default_factory=SafetySection)  # type: ignore[valid-type]
+    envelope: EnvelopeSection = msgspec.field(default_factory=EnvelopeSection)  # type: ignore[valid-type]
 
 
 @dataclass(frozen=True, slots=True)
@@ -292,6 +317,10 @@ class Config:
     link: LinkSection = field(default_factory=LinkSection)
     sim: SimSection = field(default_factory=SimSection)
     ros2: Ros2Section = field(default_factory=Ros2Section)
+    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
+    """The dynamics envelope (its wheelbase is the platform's, set when the gateway is built)."""
+    envelope_keys: frozenset[str] = frozenset()
+    """The envelope's keys the file sets (the others are the defaults)."""
     path: Path | None = None
 
     @property
@@ -330,6 +359,33 @@ def _safety(section: msgspec.Struct, path: str) -> SafetySettings:
     return SafetySettings(machine, getattr(section, "on_violation"), raise_on)  # noqa: B009
 
 
+def _schedule(value: float | list[tuple[float, float]], path: str, key: str) -> Schedule:
+    try:
+        if isinstance(value, list):
+            return Schedule(tuple((float(a), float(b)) for a, b in value))
+        return Schedule.of(float(value))
+    except ValueError as err:
+        raise ConfigError(str(err), path=path, key=key) from err
+
+
+def _envelope(section: msgspec.Struct, path: str) -> tuple[EnvelopeConfig, frozenset[str]]:
+    values: dict[str, Any] = {}
+    for f in fields(EnvelopeConfig):
+        value = getattr(section, f.name, msgspec.UNSET)
+        if value is msgspec.UNSET:
+            continue
+        key = f"envelope.{f.name}"
+        values[f.name] = value if f.name in _ENVELOPE_SCALARS else _schedule(value, path, key)
+    try:
+        config = EnvelopeConfig(**values)
+    except ValueError as err:
+        text = str(err)
+        named = re.match(r"^EnvelopeConfig\.(?P<name>\w+)", text)
+        key = f"envelope.{named['name']}" if named else "envelope"
+        raise ConfigError(text.removeprefix("EnvelopeConfig."), path=path, key=key) from err
+    return config, frozenset(values)
+
+
 def _resolve(base: Path | None, name: str | None) -> Path | None:
     if name is None:
         return None
@@ -351,6 +407,7 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
         raw.platform.steering_ratio,
     )
     safety = _safety(raw.safety, path)
+    envelope, envelope_keys = _envelope(raw.envelope, path)
     _check_watchdog(raw, safety.state_machine, path)
     link = raw.link
     if link.key_file is not None:
@@ -365,6 +422,8 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
         link=link,
         sim=raw.sim,
         ros2=_check_ros2(raw.ros2, path),
+        envelope=envelope,
+        envelope_keys=envelope_keys,
         path=Path(path) if base is not None else None,
     )
 

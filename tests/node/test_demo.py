@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 import re
 from pathlib import Path
 
@@ -23,7 +24,16 @@ def test_demo_tells_the_whole_story(tmp_path: Path, capsys: pytest.CaptureFixtur
     out = capsys.readouterr().out
     assert "engage: DBW engaged" in out
     assert "the gateway clamps it to 3 m/s2" in out
-    assert "tire angle 0.331 rad" in out
+    # 0.6 rad clamped to 0.331 by the state machine; at 10 m/s the envelope's 5 m/s^2 of lateral
+    # acceleration allow about 0.13 rad, and the vehicle steers that far.
+    assert "the safety state machine clamps it to 0.331 rad" in out
+    allowed = re.search(r"the envelope lets ([\d.]+) rad through at ([\d.]+) m/s", out)
+    assert allowed is not None
+    angle, speed = float(allowed[1]), float(allowed[2])
+    assert speed**2 * math.tan(angle) / 2.8 == pytest.approx(5.0, rel=0.02)  # the reference car
+    steered = re.search(r"tire angle ([\d.]+) rad", out)
+    assert steered is not None
+    assert float(steered[1]) == pytest.approx(angle, abs=0.01)
     assert "removed, the gear stays DRIVE" in out
     assert "headlights ON with them" in out
     assert re.search(r"watchdog: \d+ ms after the last command -> smooth stop, hazards on", out)

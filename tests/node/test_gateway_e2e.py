@@ -66,11 +66,14 @@ async def test_nothing_drives_the_car_before_engage() -> None:
 async def test_clamps_are_applied_and_reported() -> None:
     async with running() as rig:
         await rig.engage_and_drive(0.5)
-        await rig.stream(0.5, lambda: drive(speed=10.0, accel=6.0, steer=0.8))
+        # Long enough for the envelope to move the angle and the acceleration there (1 rad/s,
+        # 5 m/s^3): the clamps are the state machine's, the envelope only paces them.
+        await rig.stream(1.0, lambda: drive(speed=10.0, accel=6.0, steer=0.8))
         report = await rig.client.wait_for(
-            "safety_report", lambda m: m["field"] == "acceleration", timeout=2
+            "safety_report",
+            lambda m: m["field"] == "acceleration" and m["report"] == "clamp_past_threshold",
+            timeout=2,
         )
-        assert report["report"] == "clamp_past_threshold"
         assert (report["requested"], report["applied"]) == (6.0, 3.0)
         sent = rig.ecu.last_decoded["VGW_ControlCmd"].values
         assert sent["accel_mps2"] == pytest.approx(3.0)

@@ -7,6 +7,7 @@ import math
 import pytest
 
 from vigateway.safety import LowPassFilter
+from vigateway.safety.filters import Derivative
 
 MS = 1_000_000
 
@@ -64,3 +65,24 @@ def test_reset_forgets() -> None:
 def test_rejects_bad_cutoff(fc: float) -> None:
     with pytest.raises(ValueError, match="cutoff_hz"):
         LowPassFilter(cutoff_hz=fc)
+
+
+def test_the_derivative_of_a_ramp_is_its_slope() -> None:
+    d = Derivative(2.0)
+    assert d.value is None
+    assert d.update(0.0, 0) is None  # one sample: no rate yet
+    assert d.update(1.0, 0) is None  # the same stamp: passed over
+    assert d.update(2.0, 1_000_000_000) == pytest.approx(1.0)  # from (1.0, 0)
+    for k in range(2, 50):
+        d.update(1.0 + k, k * 1_000_000_000)
+    assert d.value == pytest.approx(1.0)
+    assert d.update(math.nan, 60 * 1_000_000_000) == pytest.approx(1.0)  # passed over
+
+
+def test_the_derivative_is_smoothed() -> None:
+    d = Derivative(0.1)
+    d.update(0.0, 0)
+    d.update(0.0, 10_000_000)  # a first rate of 0
+    assert d.update(1.0, 20_000_000) == pytest.approx(
+        100 * (1 - math.exp(-0.01 * 2 * math.pi * 0.1))
+    )

@@ -16,6 +16,7 @@ import argparse
 import asyncio
 import contextlib
 import importlib.util
+import math
 import signal
 import sys
 import time
@@ -170,10 +171,38 @@ class _Run:
         return True
 
 
+async def _steer_at_once(run: _Run) -> None:
+    """The stage where the stack steers 0.6 rad in one command at 10 m/s."""
+    gw, model = run.system.gateway, run.system.ecu.model
+    limits = gw.config.safety.state_machine
+    run.requested = (10.0, 0.5, 0.6)
+    clamp = limits.front_wheel_limits.max
+    run.stage(f"stack steers 0.6 rad at once: the safety state machine clamps it to {clamp:g} rad,")
+    await run.wait(1.5)
+    envelope = gw.envelope.config
+    v = model.velocity_mps
+    lat = envelope.lat_acc_mps2.at(v)
+    allowed = min(envelope.steer_rad.at(v), math.atan(lat * envelope.wheelbase_m / v**2))
+    run.say(
+        f"    the envelope lets {allowed:.3f} rad through at {v:.1f} m/s ({lat:g} m/s2 of lateral "
+        f"acceleration), reached at {envelope.steer_rate_rps.at(v):g} rad/s and "
+        f"{envelope.lat_jerk_mps3.at(v):g} m/s3 at most"
+    )
+    high = run.stage_reports["high_frequency_steer_command"]
+    run.say(f"    tire angle {model.steer_rad:.3f} rad")
+    run.say(
+        f"    a step is content above {limits.hf_cutoff_hz:g} Hz: high_frequency_steer_command "
+        f"for {high} commands,"
+    )
+    run.say(
+        f"    while its high-pass part over the last {limits.hf_window_ms:g} ms is above "
+        f"{limits.hf_steer_command_rms_rad:g} rad rms"
+    )
+
+
 async def _script(run: _Run) -> dict[str, float]:
     system = run.system
     gw, model, client = system.gateway, system.ecu.model, system.client
-    limits = gw.config.safety.state_machine
     host, port = gw.link.udp_address or ("?", 0)
     run.say(f"gateway up: reference platform, link udp {host}:{port}, simulated vehicle on a bus")
     client.engage()
@@ -187,19 +216,7 @@ async def _script(run: _Run) -> dict[str, float]:
     clamps = run.stage_reports["clamp_past_threshold"]
     run.say(f"    speed {model.velocity_mps:.1f} m/s; {clamps} clamp reports in this stage:")
     run.say("    one per command (50 a second) while the stack asks for more than the limit")
-    run.requested = (10.0, 0.5, 0.6)
-    run.stage("stack steers 0.6 rad at once: the gateway sends 0.331 rad, the limit")
-    await run.wait(1.5)
-    high = run.stage_reports["high_frequency_steer_command"]
-    run.say(f"    tire angle {model.steer_rad:.3f} rad")
-    run.say(
-        f"    a step is content above {limits.hf_cutoff_hz:g} Hz: high_frequency_steer_command "
-        f"for {high} commands,"
-    )
-    run.say(
-        f"    while its high-pass part over the last {limits.hf_window_ms:g} ms is above "
-        f"{limits.hf_steer_command_rms_rad:g} rad rms"
-    )
+    await _steer_at_once(run)
     run.requested = (10.0, 0.5, 0.0)
     await run.wait(1.0)
     client.send(VehicleStateCommand(gear=Gear.PARK))

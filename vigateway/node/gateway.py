@@ -27,6 +27,7 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import can
@@ -55,6 +56,8 @@ from vigateway.node.tx import TxSchedule
 from vigateway.node.watchdog import Watchdog
 from vigateway.platforms.interface import PlatformInterface, PlatformStatus
 from vigateway.safety import DbwState, SafetyStateMachine, StopConfig
+from vigateway.safety.envelope import Envelope, EnvelopeConfig, Measured
+from vigateway.safety.filters import Derivative
 from vigateway.safety.intake import (
     Intake,
     IntakeConfig,
@@ -67,6 +70,8 @@ from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, S
 if TYPE_CHECKING:
     from vigateway.ros2.link import Ros2Link
 
+_ACCEL_ESTIMATE_HZ = 2.0
+"""The corner of the measured speed's derivative: the acceleration the envelope starts from."""
 _COUNTED = frozenset({RejectCode.OLD_DATA, RejectCode.OUT_OF_ORDER, RejectCode.FUTURE_STAMP})
 
 
@@ -119,6 +124,10 @@ class Gateway:
             ),
             self.sm,
         )
+        self.envelope = Envelope(envelope_for(config, platform))
+        self._measured_accel = Derivative(_ACCEL_ESTIMATE_HZ)
+        self._front_measured = platform.measures("odometry.front_wheel_angle_rad")
+        self._rear_measured = platform.measures("odometry.rear_wheel_angle_rad")
         self.queue: asyncio.Queue[Received | None] = asyncio.Queue(config.link.queue_size)
         self.link = LinkServer(config.link, self.queue, clock=clock)
         self.listening = asyncio.Event()
@@ -505,6 +514,7 @@ class Gateway:
             control, state_cmd = self.control, self.state
         else:
             control, state_cmd = self.intake.neutral(), VehicleStateCommand()
+        control = self._enveloped(control, now_ns)
         self.schedule.sent()  # whatever is fresh goes out in this frame
         self._tx_started = True
         status = self.platform.send_control_command(control)
@@ -517,6 +527,25 @@ class Gateway:
             self.reporter.latencies_ns.append(self.clock() - self._pending_arrival_ns)
             self._pending_arrival_ns = None
         self.watchdog.tx_ran(now_ns)
+
+    def _enveloped(self, control: ControlCommand, now_ns: int) -> ControlCommand:
+        """The command through the dynamics envelope, at the vehicle's measured state."""
+        odometry = self.sm.odometry
+        stamped = self.platform.odometry
+        accel = None
+        if stamped is not None:
+            accel = self._measured_accel.update(odometry.velocity_mps, stamped.received_ns)
+        measured = Measured(
+            odometry.velocity_mps,
+            odometry.front_wheel_angle_rad if self._front_measured else None,
+            odometry.rear_wheel_angle_rad if self._rear_measured else None,
+            accel,
+        )
+        shaped, found = self.envelope.step(control, now_ns, measured, engaged=self.platform.engaged)
+        changed = self.envelope.acting_changed(found)
+        if found or changed is not None:
+            self.reporter.limited(found, changed)
+        return shaped
 
     def on_frame(self, frame: can.Message) -> None:
         """A frame from the bus (in the loop thread)."""
@@ -606,6 +635,23 @@ class Gateway:
         await asyncio.sleep(3 * self.config.node.cycle_time_ms / 1000)  # disengaged frames out
         self.publish_status()
         self._finish()
+
+
+def envelope_for(config: Config, platform: PlatformInterface) -> EnvelopeConfig:
+    """The config's envelope for this platform.
+
+    The platform's wheelbase; no distance to a measured angle where the vehicle reports none.
+    """
+    envelope = config.envelope
+    steer_diff = envelope.steer_diff_rad
+    if not platform.measures("odometry.front_wheel_angle_rad"):
+        steer_diff = None
+    try:
+        return replace(envelope, wheelbase_m=platform.wheelbase_m, steer_diff_rad=steer_diff)
+    except ValueError as err:
+        where = str(config.path) if config.path else None
+        msg = str(err).removeprefix("EnvelopeConfig.")
+        raise ConfigError(msg, path=where, key="platform.wheelbase_m") from err
 
 
 def _model(message: protocol.Inbound) -> Message:

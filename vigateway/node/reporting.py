@@ -22,6 +22,7 @@ from vigateway.node.busguard import BusGuard
 from vigateway.node.tx import FIGURES
 from vigateway.platforms.interface import PlatformInterface
 from vigateway.safety import SafetyStateMachine
+from vigateway.safety.envelope import Limited
 from vigateway.safety.state_machine import Finding
 from vigateway.safety.supervisor import Supervisor
 
@@ -113,6 +114,29 @@ class Reporter:
                     "field": f.field,
                     "requested": _plain(f.requested),
                     "applied": _plain(f.applied),
+                }
+            )
+
+    def limited(self, found: tuple[Limited, ...], changed: frozenset[str] | None) -> None:
+        """The dynamics envelope's limits that acted this cycle.
+
+        Counted every cycle; published and logged only when the set of them changes (a limit
+        that holds a command for a minute is one line, not 3,000).
+        """
+        for f in found:
+            self.counts[f"envelope_{f.limit}"] += 1
+        if changed is None:
+            return
+        self.log.info("envelope_limiting", limits=sorted(changed))
+        for f in found:
+            self.publish(
+                {
+                    "type": "safety_report",
+                    "report": "envelope",
+                    "limit": f.limit,
+                    "field": f.field,
+                    "requested": f.requested,
+                    "applied": f.applied,
                 }
             )
 

@@ -166,6 +166,7 @@ class DbcPlatform(PlatformInterface):
         }
         self._fields: dict[str, float] = {}
         self._disengaging = tuple(b.target for c in mapping.rx for b in c.bindings if b.disengage)
+        self._targets = frozenset(b.target for c in mapping.rx for b in c.bindings)
         self._faults: tuple[str, ...] = ()
         self._speed_binding = next(
             (b for c in mapping.rx for b in c.bindings if b.target == "odometry.velocity_mps"),
@@ -222,6 +223,10 @@ class DbcPlatform(PlatformInterface):
     def wheelbase_m(self) -> float:
         """The wheelbase the mapping gives."""
         return self.mapping.platform.wheelbase_m
+
+    def measures(self, target: str) -> bool:
+        """Whether the mapping reads ``target`` from a report."""
+        return target in self._targets
 
     @property
     def state_cycle_ms(self) -> float | None:

@@ -90,6 +90,14 @@ class PlatformInterface(ABC):
         """The vehicle's wheelbase, for curvature commands (override with the real one)."""
         return DEFAULT_WHEELBASE_M
 
+    def measures(self, target: str) -> bool:
+        """Whether the vehicle reports ``target`` (``odometry.front_wheel_angle_rad``, ...).
+
+        The dynamics envelope keeps its output near a measured angle only where there is one.
+        """
+        del target
+        return False
+
     def send_disengaged(self) -> PlatformStatus:
         """Leave the vehicle to its driver now (the gateway's last act when it fails).
 

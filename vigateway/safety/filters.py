@@ -88,6 +88,39 @@ class LowPassFilter:
         self._stamp_ns = None
 
 
+class Derivative:
+    """The rate of change of a sampled signal (a measured speed's: the acceleration), smoothed.
+
+    The finite difference of successive samples, through a :class:`LowPassFilter` with corner
+    ``cutoff_hz``. ``value`` is None until two samples with increasing stamps have come; a
+    non-finite sample is passed over.
+    """
+
+    __slots__ = ("_filter", "_last", "_value")
+
+    def __init__(self, cutoff_hz: float) -> None:
+        self._filter = LowPassFilter(cutoff_hz)
+        self._last: tuple[float, int] | None = None
+        self._value: float | None = None
+
+    @property
+    def value(self) -> float | None:
+        """The smoothed rate of change per second (None before two samples)."""
+        return self._value
+
+    def update(self, value: float, stamp_ns: int) -> float | None:
+        """Feed one sample; the smoothed rate of change."""
+        x = finite_float(value)
+        if x is None:
+            return self._value
+        last, self._last = self._last, (x, stamp_ns)
+        if last is None or stamp_ns <= last[1]:
+            return self._value
+        rate = (x - last[0]) / (min(stamp_ns - last[1], _MAX_DT_NS) / _NS_PER_S)
+        self._value = self._filter.update(rate, stamp_ns)
+        return self._value
+
+
 class HighFrequencyDetector:
     """Flags a signal whose content above ``cutoff_hz`` is too strong.
 
