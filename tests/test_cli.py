@@ -6,6 +6,7 @@ import argparse
 import io
 import math
 import os
+import re
 import subprocess
 import sys
 import uuid
@@ -32,6 +33,36 @@ def test_demo_shows_every_behaviour(capsys: pytest.CaptureFixture[str]) -> None:
     assert "state_transition_timeout (wiper: LOW -> OFF)" in out
     assert "holding      v=  0.00 m/s  a=-1.00 m/s2" in out
     assert out.count("blinker=HAZARD") >= 10
+
+
+def test_explain_at_30_mps_shows_the_envelope_within_4_mps2(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    main(["explain", "--speed", "30"])
+    out = capsys.readouterr().out
+    line = re.search(
+        r"envelope at 30 m/s: steer 0.331 rad -> ([\d.]+) rad: lateral acceleration "
+        r"([\d.]+) m/s2 \(limit 4\), its change at most ([\d.]+) m/s3 \(limit 6\)",
+        out,
+    )
+    assert line is not None
+    # 0.331 rad at 30 m/s would be 110 m/s^2 (2.7 m wheelbase): now the limit, reached at 6 m/s^3.
+    assert float(line[2]) <= 4.0
+    assert float(line[2]) == pytest.approx(4.0)
+    assert float(line[3]) <= 6.0
+    assert 900 * math.tan(float(line[1])) / 2.7 == pytest.approx(4.0, abs=0.05)
+    assert "limited by: lateral_acceleration, lateral_jerk" in out
+
+
+def test_explain_takes_the_envelope_of_its_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "car.toml"
+    cfg.write_text(
+        "[platform]\nwheelbase_m = 3.0\n[envelope]\nlat_acc_mps2 = [[0, 2.0], [40, 1.0]]\n"
+    )
+    main(["explain", "--speed", "20", "--config", str(cfg)])
+    assert "lateral acceleration 1.50 m/s2 (limit 1.5)" in capsys.readouterr().out
 
 
 def test_demo_speed_changes_the_stop(capsys: pytest.CaptureFixture[str]) -> None:

@@ -28,6 +28,21 @@ def test_check_reference(capsys: pytest.CaptureFixture[str]) -> None:
     assert "sends    VGW_ControlCmd 0x100: every 20 ms, control, enable EnableCmd" in out
     assert "receives VEH_Odometry 0x200: every 20 ms" in out
     assert "features live: gear, hazard_lights, headlights, horn, turn_indicators, wipers" in out
+    assert "envelope (value@speed m/s; wheelbase 2.8 m):" in out
+    assert "  lat_acc_mps2: 5@0.1 5@0.3 5@20 4@30 (default)" in out
+    assert "  steer_diff_rad: 1@0.1 1@0.3 1@20 0.8@30 (default)" in out
+
+
+def test_check_names_the_envelopes_source_and_what_is_off(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "car.toml"
+    cfg.write_text('[node]\ncontrol_command = "raw"\n[envelope]\nlat_jerk_mps3 = 3.5\n')
+    assert main(["check", "--config", str(cfg)]) == 0
+    out = capsys.readouterr().out
+    assert "  lat_jerk_mps3: 3.5 (config)" in out
+    assert "  lat_acc_mps2: 5@0.1 5@0.3 5@20 4@30 (default)" in out
+    assert "raw commands: the lateral envelope is off" in out
 
 
 @needs_raptor_dbc

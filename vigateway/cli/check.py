@@ -8,9 +8,12 @@ import sys
 from typing import TextIO
 
 from vigateway.config import Config, load_config
+from vigateway.node.gateway import envelope_for
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform, no_bus
+from vigateway.platforms.interface import PlatformInterface
 from vigateway.platforms.mapping import MessageCodec
+from vigateway.safety.envelope import Schedule
 
 
 def add_subparser(
@@ -63,6 +66,7 @@ def _run(args: argparse.Namespace) -> int:
             out.write(f"  sends    {_describe(codec)}\n")
         for codec in platform.mapping.rx:
             out.write(f"  receives {_describe(codec)}\n")
+    _envelope(config, platform, out)
     supported = ", ".join(sorted(platform.features())) or "none"
     live = ", ".join(sorted(config.features)) or "none"
     out.write(f"features supported: {supported}\n")
@@ -87,4 +91,43 @@ def _ros2(config: Config, out: TextIO) -> None:
         out.write(
             "ros2: Autoware stamps on ROS time (the system clock): set node.stamp_clock ="
             ' "realtime", or its commands are refused as old\n'
+        )
+
+
+def _table(schedule: Schedule) -> str:
+    if len(schedule.points) == 1:
+        return f"{schedule.points[0][1]:g}"
+    return " ".join(f"{v:g}@{s:g}" for s, v in schedule.points)
+
+
+def _envelope(config: Config, platform: PlatformInterface, out: TextIO) -> None:
+    """The dynamics envelope in force: each limit (value@speed in m/s) and where it comes from."""
+    envelope = envelope_for(config, platform)
+    out.write(f"envelope (value@speed m/s; wheelbase {envelope.wheelbase_m:g} m):\n")
+    for name in (
+        "lat_acc_mps2",
+        "lat_jerk_mps3",
+        "steer_rad",
+        "steer_rate_rps",
+        "lon_acc_mps2",
+        "lon_jerk_mps3",
+        "speed_mps",
+        "steer_diff_rad",
+        "transition_lon_acc_mps2",
+        "transition_lon_jerk_mps3",
+        "transition_lat_acc_mps2",
+    ):
+        where = "config" if name in config.envelope_keys else "default"
+        value = getattr(envelope, name)
+        if value is None:
+            out.write(f"  {name}: off: the platform reports no tire angle\n")
+        else:
+            out.write(f"  {name}: {_table(value)} ({where})\n")
+    for name in ("transition_ms", "transition_above_mps", "raw_steer_rate_per_s"):
+        where = "config" if name in config.envelope_keys else "default"
+        out.write(f"  {name}: {getattr(envelope, name):g} ({where})\n")
+    if config.node.control_command == "raw":
+        out.write(
+            "  raw commands: the lateral envelope is off (no tire angle in platform units); "
+            "the steering moves at raw_steer_rate_per_s\n"
         )

@@ -1,7 +1,8 @@
 """``vigateway explain``: a scripted drive through the safety core alone, printed as a timeline.
 
 The stack's commands and the vehicle's reports are scripted; everything printed is what the
-safety core made of them: clamps, a refused gear change at speed, headlights with wipers,
+safety core made of them: clamps, the dynamics envelope at the cruise speed, a refused gear
+change at speed, headlights with wipers,
 high-frequency content, a state change that never happens, the DBW enable handshake, and the
 smooth stop with hazards when the stack goes quiet.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 from enum import IntEnum
 from typing import TextIO, cast
 
@@ -35,6 +37,7 @@ from vigateway.safety import (
     StopConfig,
     plan_smooth_stop,
 )
+from vigateway.safety.envelope import Envelope, EnvelopeConfig, Measured
 
 _MS = 1_000_000
 _T0 = 1_000 * _MS
@@ -56,7 +59,7 @@ def add_subparser(
     parser.add_argument(
         "--config",
         metavar="FILE",
-        help="take the [safety] section from FILE (default: built-in defaults)",
+        help="take the [safety] and [envelope] sections from FILE (default: built-in defaults)",
     )
     parser.set_defaults(func=_run, on_interrupt="stopped")
 
@@ -75,10 +78,13 @@ def _speed(text: str) -> float:
 def _run(args: argparse.Namespace) -> int:
     import sys  # noqa: PLC0415 (only the command needs stdout)
 
-    settings = (
-        load_config(args.config).safety if args.config else SafetySettings(StateMachineConfig())
-    )
-    run_demo(args.speed, sys.stdout, settings)
+    config = load_config(args.config) if args.config else None
+    settings = config.safety if config else SafetySettings(StateMachineConfig())
+    envelope = EnvelopeConfig()
+    if config is not None:
+        wheelbase = config.platform.wheelbase_m or envelope.wheelbase_m
+        envelope = replace(config.envelope, wheelbase_m=wheelbase)
+    run_demo(args.speed, sys.stdout, settings, envelope)
     return 0
 
 
@@ -103,9 +109,12 @@ def _show(value: object) -> str:
 class _Demo:
     """The scripted drive: each scene advances the clock and prints what the core did."""
 
-    def __init__(self, speed_mps: float, out: TextIO, settings: SafetySettings) -> None:
+    def __init__(
+        self, speed_mps: float, out: TextIO, settings: SafetySettings, envelope: EnvelopeConfig
+    ) -> None:
         self.speed = speed_mps
         self.out = out
+        self.envelope = envelope
         self.sm = SafetyStateMachine(
             settings.state_machine, settings.on_violation, settings.raise_on
         )
@@ -159,6 +168,36 @@ class _Demo:
         self.report()
         self.safe(_ackermann(self.t, speed=self.speed, accel=5.0, steer=0.8))
         self.say(f"stack asks accel 5.0 m/s2, steer 0.8 rad -> {self.findings()}")
+
+    def dynamics(self) -> None:
+        """The clamped steering through the envelope, at 50 Hz for 1.5 s, at the cruise speed."""
+        cfg, v = self.envelope, self.speed
+        env = Envelope(cfg)
+        clamped = self.sm.config.front_wheel_limits.max
+        t = self.t
+        env.step(_ackermann(t, speed=v), t, Measured(v, 0.0), engaged=False)
+        while True:  # engaged on the move: first the transition, steering straight
+            t += 20 * _MS
+            env.step(_ackermann(t, speed=v), t, Measured(v, 0.0), engaged=True)
+            if not env.in_transition:
+                break
+        angle, lat, jerk, limits = 0.0, 0.0, 0.0, set()
+        for _ in range(75):
+            t += 20 * _MS
+            out, found = env.step(
+                _ackermann(t, speed=v, steer=clamped), t, Measured(v, angle), engaged=True
+            )
+            limits |= {f.limit for f in found}
+            assert isinstance(out, AckermannControlCommand)  # noqa: S101 (the kind it was given)
+            angle = out.lateral.steering_tire_angle
+            now = v * v * math.tan(angle) / cfg.wheelbase_m
+            jerk, lat = max(jerk, abs(now - lat) / 0.02), now
+        self.say(
+            f"envelope at {v:g} m/s: steer {clamped:g} rad -> {angle:.3f} rad: lateral "
+            f"acceleration {lat:.2f} m/s2 (limit {cfg.lat_acc_mps2.at(v):g}), its change at most "
+            f"{jerk:.2f} m/s3 (limit {cfg.lat_jerk_mps3.at(v):g})"
+        )
+        self.say(f"    limited by: {', '.join(sorted(limits)) or 'nothing'}")
 
     def park_at_speed(self) -> None:
         self.t += 100 * _MS
@@ -221,12 +260,18 @@ class _Demo:
             )
 
 
-def run_demo(speed_mps: float, out: TextIO, settings: SafetySettings) -> None:
+def run_demo(
+    speed_mps: float,
+    out: TextIO,
+    settings: SafetySettings,
+    envelope: EnvelopeConfig | None = None,
+) -> None:
     """Print the scenario's timeline to ``out``."""
     out.write("vigateway explain: the safety core on a scripted drive\n\n")
-    demo = _Demo(speed_mps, out, settings)
+    demo = _Demo(speed_mps, out, settings, envelope or EnvelopeConfig())
     demo.engage()
     demo.clamp()
+    demo.dynamics()
     demo.park_at_speed()
     asked = demo.wipers()
     demo.oscillation()
