@@ -124,6 +124,29 @@ class Rig:
         assert self.ecu.model.dbw_engaged
 
 
+class Recorder(can.Listener):
+    """The frames another node heard, with the rig's time it heard each."""
+
+    def __init__(self) -> None:
+        self.frames: list[tuple[int, can.Message]] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.frames.append((loop_ns(), msg))
+
+
+@contextlib.contextmanager
+def recorded(rig: Rig) -> Iterator[Recorder]:
+    """Every frame on the rig's bus while it is open, heard by another node."""
+    bus = rig.node()
+    recorder = Recorder()
+    notifier = can.Notifier(bus, [recorder], loop=asyncio.get_running_loop())
+    try:
+        yield recorder
+    finally:
+        notifier.stop()
+        bus.shutdown()
+
+
 @contextlib.contextmanager
 def captured_logs() -> Iterator[list[dict[str, Any]]]:
     """Every log event while it is open, at every level.

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import can
@@ -21,7 +19,7 @@ import pytest
 from tests.platforms.rig import RAPTOR_DBC
 from vigateway.safety.supervisor import Phase
 
-from .harness import Rig, drive, loop_ns, running
+from .harness import Rig, drive, recorded, running
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.looptime(start=1000)]
 
@@ -29,27 +27,6 @@ NOMINAL_LAT_ACC_AT_25 = 4.5  # 5 m/s^2 at 20 m/s, 4 at 30: Autoware's nominal ta
 NOMINAL_LAT_JERK_AT_25 = 6.5  # 7 at 20, 6 at 30
 LAG = 0.05
 """The speed the envelope saw is one report older than the one a frame is checked with."""
-
-
-class _Recorder(can.Listener):
-    def __init__(self) -> None:
-        self.frames: list[tuple[int, can.Message]] = []
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self.frames.append((loop_ns(), msg))
-
-
-@contextmanager
-def recorded(rig: Rig) -> Iterator[_Recorder]:
-    """Every frame on the rig's bus, with the time it was seen."""
-    bus = rig.node()
-    recorder = _Recorder()
-    notifier = can.Notifier(bus, [recorder], loop=asyncio.get_running_loop())
-    try:
-        yield recorder
-    finally:
-        notifier.stop()
-        bus.shutdown()
 
 
 async def drive_then_swerve(rig: Rig) -> None:
