@@ -24,6 +24,7 @@ from vigateway.config import (
 )
 from vigateway.errors import ConfigError
 from vigateway.safety import PROBLEMATIC_REPORTS, Limits, StateMachineConfig, StateMachineReport
+from vigateway.safety.envelope import EnvelopeConfig
 
 EXAMPLE = Path(__file__).parent.parent / "configs" / "example.toml"
 
@@ -67,6 +68,8 @@ def test_example_lists_every_key_with_its_default() -> None:
     assert config.link == LinkSection()
     assert config.sim == SimSection()
     assert config.ros2 == Ros2Section()
+    assert config.envelope == EnvelopeConfig()
+    assert set(doc["envelope"]) == {f.name for f in fields(EnvelopeConfig)} - {"wheelbase_m"}
 
 
 def test_empty_file_is_all_defaults() -> None:
@@ -219,3 +222,32 @@ def test_node_sections_are_checked(doc: str, key: str, message: str) -> None:
         parse_config(doc, "car.toml")
     assert info.value.key == key
     assert message in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "message"),
+    [
+        ("lat_acc_mps2 = [[5, 3.0], [1, 2.5]]", "envelope.lat_acc_mps2", "speeds must increase"),
+        ("lat_acc_mps2 = 1e300", "envelope.lat_acc_mps2", "at most 20"),
+        ("lat_acc_mps2 = nan", "envelope.lat_acc_mps2", "values must be finite"),
+        ("lat_acc_mps2 = []", "envelope.lat_acc_mps2", "1 to 16"),
+        ("steer_rate_rps = [[0, 1.0], [-1, 1.0]]", "envelope.steer_rate_rps", "speeds must"),
+        ("transition_ms = -1", "envelope.transition_ms", "from 0 to 600000"),
+        ("raw_steer_rate_per_s = inf", "envelope.raw_steer_rate_per_s", "must be finite"),
+        ("lat_acc = 1", "envelope.lat_acc", "unknown key"),
+        ("wheelbase_m = 2.7", "envelope.wheelbase_m", "unknown key"),
+        ("lat_acc_mps2 = [[1, 2, 3]]", "envelope.lat_acc_mps2", "length 2"),
+    ],
+)
+def test_an_envelope_mistake_names_the_key(text: str, key: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=re.escape(key)) as info:
+        parse_config(f"[envelope]\n{text}\n", "car.toml")
+    assert message in str(info.value)
+    assert str(info.value).startswith("car.toml: ")
+
+
+def test_an_envelope_table_or_number_is_taken() -> None:
+    config = parse_config("[envelope]\nlat_acc_mps2 = [[0, 3.0], [30, 2.5]]\nsteer_rad = 0.5\n")
+    assert config.envelope.lat_acc_mps2.at(15.0) == pytest.approx(2.75)
+    assert config.envelope.steer_rad.at(40.0) == 0.5
+    assert config.envelope_keys == {"lat_acc_mps2", "steer_rad"}
