@@ -1,9 +1,11 @@
-"""Throughput of SafetyStateMachine.compute_safe_commands for each control type.
+"""Throughput of SafetyStateMachine.compute_safe_commands for each control type, and the envelope.
 
 Figures are commands per second, best of several repeats, and the ratio to a baseline measured in
 the same run: building the same command with each field clamped by ``min``/``max`` and nothing
 else, the least work any Python safety layer can do. The ratio is what to compare across
-machines; the absolute rate depends on the machine.
+machines; the absolute rate depends on the machine. The second table adds the dynamics envelope
+(one step per command, engaged, at a measured 20 m/s, as the TX cycle runs it) after the state
+machine: its cost per command and the ratio of the two stages to the state machine alone.
 
     python bench/bench_safety.py [--commands N] [--repeats R]
 """
@@ -28,6 +30,7 @@ from vigateway.messages import (
     VehicleStateReport,
 )
 from vigateway.safety import SafetyStateMachine
+from vigateway.safety.envelope import Envelope, EnvelopeConfig, Measured
 
 MS = 1_000_000
 
@@ -149,6 +152,28 @@ def main() -> None:
     base = rate(baseline, items, args.repeats)
     label = "Ackermann + state command"
     print(f"{label:<26}{with_state:>12,.0f}{base:>12,.0f}{base / with_state:>11.1f}x")
+    envelope(args.commands, args.repeats, rng)
+
+
+def envelope(n: int, repeats: int, rng: random.Random) -> None:
+    """The state machine alone, then with the envelope after it, on the same commands."""
+    print("\nwith the dynamics envelope (one step per command, engaged, at 20 m/s)")
+    print(f"{'control type':<26}{'sm/s':>12}{'sm+env/s':>12}{'env us/cmd':>12}{'sm+env/sm':>11}")
+    measured = Measured(20.0, 0.0)
+    for kind in ("VehicleControlCommand", "AckermannControlCommand", "RawControlCommand"):
+        items = commands(kind, n, rng)
+        sm = SafetyStateMachine()
+        sm.update(VehicleOdometry(velocity_mps=20.0), VehicleStateReport())
+        env = Envelope(EnvelopeConfig())
+
+        def both(c: object, sm: SafetyStateMachine = sm, env: Envelope = env) -> None:
+            safe = sm.compute_safe_commands(c)  # type: ignore[arg-type]
+            env.step(safe.control, c.stamp_ns, measured, engaged=True)  # type: ignore[attr-defined]
+
+        alone = rate(sm.compute_safe_commands, items, repeats)  # type: ignore[arg-type]
+        shaped = rate(both, items, repeats)
+        cost_us = (1 / shaped - 1 / alone) * 1e6
+        print(f"{kind:<26}{alone:>12,.0f}{shaped:>12,.0f}{cost_us:>12.1f}{alone / shaped:>10.2f}x")
 
 
 if __name__ == "__main__":
