@@ -88,7 +88,7 @@ def test_documentation_is_where_the_install_puts_the_readme() -> None:
     install = readme.split("## Install on a vehicle PC", 1)[1]
     src = re.search(r"from a clone in\s+`([^`]+)`", install)
     assert src is not None
-    assert f"pip install {src[1]}" in install
+    assert re.search(rf"pip install [^\n]*{re.escape(src[1])}\s", install)  # the package itself
     documentation = _unit()["Unit"]["Documentation"].split()
     assert f"file://{src[1]}/README.md" in documentation
 
