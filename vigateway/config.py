@@ -157,6 +157,10 @@ class NodeSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """Low-pass corner for the commanded steering angle (none: no filter)."""
     high_level_gain_per_s: Annotated[float, _range(0.01, 100)] = 1.0
     """high_level: acceleration = gain * (target - measured speed), within the accel limits."""
+    disengage_at_speed: Literal["stop", "hand_over"] = "stop"
+    """The stack asks to disengage a moving car: stop it first (the stop profile, hazards on),
+    then disengage at standstill; ``hand_over``: disengage at once, for kits whose safety driver
+    takes over when the stack lets go (the kit's own driver override always wins)."""
     on_violation_action: Literal["reject", "stop"] = "reject"
     """In raise mode: keep the last safe command (reject) or start the safe stop."""
     summary_interval_s: Annotated[float, _range(0.1, 3600)] = 10.0

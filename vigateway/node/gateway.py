@@ -168,6 +168,8 @@ class Gateway:
             motion=lambda: self._sent_motion,
         )
         self._last_mode_request: Mode | None = None
+        self._disengage_pending = False
+        """The stack asked to disengage a moving car: the stop runs, the disengage waits."""
         self._sent_motion = Motion()
         self._tx_started = False
         """Set when the first frame was sent: before it, a failure leaves the bus untouched."""
@@ -447,7 +449,13 @@ class Gateway:
                 self.supervisor.stop(StopReason.VIOLATION, self.clock(), self._sent_motion)
 
     def _mode_change(self, mode: Mode) -> None:
-        self.platform.handle_mode_change_request(mode)
+        if mode == Mode.MANUAL and self._stop_before_disengage():
+            mode_now = None  # disengaged at standstill, by the TX cycle
+        else:
+            mode_now = mode
+            self._disengage_pending = False  # an engage withdraws a disengage under way
+        if mode_now is not None:
+            self.platform.handle_mode_change_request(mode_now)
         if mode == Mode.AUTONOMOUS:
             self.supervisor.engage()
         # One line per change of the request, not per datagram: a stack (or a flood) repeating
@@ -458,6 +466,36 @@ class Gateway:
         else:
             self.counts["mode_change_repeated"] += 1
         self.publish_status()
+
+    def _stop_before_disengage(self) -> bool:
+        """A disengage asked while the car moves: start the stop; True if the disengage waits."""
+        now_ns = self.clock()
+        if (
+            self.config.node.disengage_at_speed == "hand_over"
+            or not self.platform.engaged
+            or self.supervisor.may_disengage(now_ns, self.sm.odometry.velocity_mps)
+        ):
+            return False
+        if not self._disengage_pending:
+            self._disengage_pending = True
+            self.log.warning(
+                "disengage_at_speed",
+                velocity_mps=round(self.sm.odometry.velocity_mps, 2),
+                action="safe stop, then disengage at standstill",
+            )
+        self.supervisor.stop(StopReason.DISENGAGE_REQUEST, now_ns, self._sent_motion)
+        self.supervisor.require_engage()
+        return True
+
+    def _disengage_if_stopped(self, now_ns: int) -> None:
+        """The disengage the stack asked for at speed, once the car stands (or the stop's bound)."""
+        if self._disengage_pending and self.supervisor.may_disengage(
+            now_ns, self.sm.odometry.velocity_mps
+        ):
+            self._disengage_pending = False
+            self.platform.handle_mode_change_request(Mode.MANUAL)
+            self.log.info("disengaged", action="at standstill, as the stack asked")
+            self.publish_status()
 
     def _fresh(self, arrived_ns: int) -> None:
         """A control command was admitted: the stack is alive, and it goes out soon."""
@@ -505,6 +543,7 @@ class Gateway:
         """One TX cycle: decide what goes out and send it through the platform."""
         now_ns = self.clock()
         phase = self.watchdog.tick(now_ns)
+        self._disengage_if_stopped(now_ns)
         if phase in (Phase.STOPPING, Phase.HOLDING):
             stop = self.supervisor.stop_command(now_ns)
             hazard = ViFeature.HAZARD_LIGHTS in self.platform.features()

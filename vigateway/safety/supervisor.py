@@ -102,6 +102,8 @@ class StopReason(StrEnum):
     EMERGENCY = "emergency_request"
     """The stack asked for an emergency stop; the car stays stopped while it asks."""
     VIOLATION = "safety_violation"
+    DISENGAGE_REQUEST = "disengage_request"
+    """The stack asked to disengage a moving car: stopped, then disengaged at standstill."""
     SHUTDOWN = "shutdown"
     GATEWAY_ERROR = "gateway_error"
     """A task of the gateway failed: the last-resort stop, then the process ends."""
