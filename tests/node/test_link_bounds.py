@@ -6,6 +6,7 @@ addresses, kernel drops), 7 (subscription amplification) and 9 (the Unix socket'
 
 from __future__ import annotations
 
+import array
 import asyncio
 import os
 import socket
@@ -198,3 +199,34 @@ async def test_a_dead_socket_is_taken_and_a_replaced_path_is_left_alone(tmp_path
     path.write_text("someone else's")
     server.close()
     assert path.read_text() == "someone else's"
+
+
+@pytest.mark.asyncio
+@pytest.mark.parametrize("allowed", [True, False])
+async def test_descriptors_sent_over_the_unix_link_are_closed(
+    tmp_path: Path, allowed: bool
+) -> None:
+    # 300 datagrams carrying 8 descriptors each once took the gateway from 8 to 608 open files.
+    path = tmp_path / "link.sock"
+    uids = [os.getuid()] if allowed else [os.getuid() + 1]
+    server, queue = _server(udp_port=0, unix_path=str(path), unix_allowed_uids=uids)
+    await server.start()
+    client = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    spare = [os.open(os.devnull, os.O_RDONLY) for _ in range(8)]
+    try:
+        before = len(os.listdir("/proc/self/fd"))
+        for _ in range(300):
+            rights = [(socket.SOL_SOCKET, socket.SCM_RIGHTS, array.array("i", spare))]
+            client.sendmsg([ENGAGE], rights, 0, str(path))
+            await asyncio.sleep(0)
+        for _ in range(100):
+            await asyncio.sleep(0.001)
+        after = len(os.listdir("/proc/self/fd"))
+        assert after <= before + 2  # none of the 2,400 kept
+        assert server.counts["descriptors_closed"] > 0
+        assert (queue.qsize() > 0) == allowed
+    finally:
+        for fd in spare:
+            os.close(fd)
+        client.close()
+        server.close()

@@ -24,6 +24,7 @@ a live gateway's socket there is an error), and removed at the end only while it
 
 from __future__ import annotations
 
+import array
 import asyncio
 import contextlib
 import errno
@@ -319,6 +320,16 @@ class LinkServer:
         return len(self._senders)
 
 
+def _close_descriptors(payload: bytes) -> int:
+    """Close the file descriptors of an SCM_RIGHTS payload; how many there were."""
+    fds = array.array("i")
+    fds.frombytes(payload[: len(payload) - len(payload) % fds.itemsize])
+    for fd in fds:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    return len(fds)
+
+
 def _take_unix_path(path: Path) -> None:
     """Make ``path`` free for our socket, or say why it is not ours to take."""
     try:
@@ -379,7 +390,9 @@ class _Endpoint:
         size = server.settings.max_datagram_bytes + 1  # one more: oversize is seen
         for _ in range(server.settings.max_datagrams_per_turn):
             try:
-                data, ancdata, _flags, addr = self._sock.recvmsg(size, self._ancillary)
+                data, ancdata, _flags, addr = self._sock.recvmsg(
+                    size, self._ancillary, socket.MSG_CMSG_CLOEXEC
+                )
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
@@ -391,6 +404,10 @@ class _Endpoint:
                     continue
                 if kind == socket.SCM_CREDENTIALS:
                     _pid, uid, _gid = _UCRED.unpack(payload[: _UCRED.size])
+                elif kind == socket.SCM_RIGHTS:
+                    # Descriptors sent along (by anyone, a refused uid included) are never used:
+                    # closed at once, or a sender fills the table and a bus reopen fails.
+                    server.counts["descriptors_closed"] += _close_descriptors(payload)
                 elif kind == _SO_RXQ_OVFL and len(payload) >= _U32.size:
                     (drops,) = _U32.unpack(payload[: _U32.size])
                     server.counts["kernel_drops"] = max(server.counts["kernel_drops"], drops)
