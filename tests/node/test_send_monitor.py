@@ -6,6 +6,7 @@ import argparse
 import asyncio
 import io
 import json
+import os
 import re
 import socket
 from pathlib import Path
@@ -268,3 +269,20 @@ async def test_a_rate_near_zero_still_ends_at_the_timeout() -> None:
         status = await asyncio.wait_for(send(_send_args(port, *options), out, err), 60)
     assert status == 1
     assert err.getvalue().startswith("error: no gateway answered")
+
+
+@pytest.mark.parametrize("path", ["/dev/zero", "fifo", "binary"])
+def test_a_script_that_is_no_small_text_file_is_one_error_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], path: str
+) -> None:
+    # /dev/zero once grew the process by 5.4 GB in 8 s; a FIFO with no writer would hang.
+    if path == "fifo":
+        path = str(tmp_path / "stack.jsonl")
+        os.mkfifo(path)
+    elif path == "binary":
+        path = str(tmp_path / "stack.jsonl")
+        Path(path).write_bytes(b"\xff\xfe{}\n")
+    assert main(["send", "--script", path]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: ")
+    assert "Traceback" not in err

@@ -30,6 +30,7 @@ REASONS = {
     StopReason.VEHICLE_FAULT: "a vehicle fault or a driver override",
     StopReason.EMERGENCY: "the stack asked for an emergency stop",
     StopReason.VIOLATION: "a safety violation",
+    StopReason.DISENGAGE_REQUEST: "the stack asked to disengage while moving",
     StopReason.SHUTDOWN: "the gateway is shutting down",
     StopReason.GATEWAY_ERROR: "a task of the gateway failed",
 }

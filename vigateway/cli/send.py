@@ -14,13 +14,13 @@ import json
 import sys
 from collections import Counter
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any, TextIO
 
 import msgspec
 
 from vigateway.cli.options import port_number, positive_number
 from vigateway.errors import ConfigError, RefusalError
+from vigateway.files import read_small_file
 from vigateway.link import protocol
 from vigateway.link.auth import load_key
 from vigateway.link.client import GatewayClient
@@ -114,10 +114,12 @@ def no_answer(host: str, port: int, timeout: float) -> str:
 def load_script(path: str) -> list[dict[str, object]]:
     """The messages of a JSON-lines script; a bad line is an error naming its number."""
     out = []
+    # The checks a config file gets: a regular file of bounded size (not /dev/zero, not a FIFO).
+    raw = read_small_file(path)
     try:
-        lines = Path(path).read_text().splitlines()
-    except OSError as err:
-        raise ConfigError(f"cannot read: {err.strerror or err}", path=path) from err
+        lines = raw.decode().splitlines()
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"not UTF-8 text (byte {err.start})", path=path) from err
     for number, line in enumerate(lines, 1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
