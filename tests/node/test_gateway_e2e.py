@@ -148,6 +148,12 @@ BAD = [
         "invalid",
     ),
     (b'{"type": "mode_change_request", "mode": 7}', "invalid"),
+    (b'{"type": "mode_change_request", "mode": 2, "mode": 1}', "malformed"),  # which one?
+    (
+        b'{"type": "ackermann_control_command", "lateral": '
+        b'{"steering_tire_angle": 0.0, "steering_tire_angle": 0.3}}',
+        "malformed",
+    ),
     (b'{"type": "vehicle_control_command"}', "wrong_control_kind"),
     (b'{"type": "vehicle_state_command", "horn": true}', "feature_not_enabled"),
     (b"{" + b" " * 5000 + b"}", "oversize"),

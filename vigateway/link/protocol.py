@@ -13,6 +13,7 @@ msgpack; replies use the sender's encoding.
 
 from __future__ import annotations
 
+import json
 from typing import Annotated, Literal
 
 import msgspec
@@ -127,7 +128,9 @@ def decode(data: bytes) -> Inbound:
         raise RefusalError("malformed", "neither a JSON object nor a msgpack map")
     try:
         if is_json(data):
-            return _json_decoder.decode(data)
+            message = _json_decoder.decode(data)
+            _no_duplicate_keys(data)
+            return message
         return _msgpack_decoder.decode(data)
     except msgspec.ValidationError as err:
         text = str(err)
@@ -139,6 +142,26 @@ def decode(data: bytes) -> Inbound:
         raise RefusalError(
             "malformed", f"not {'JSON' if is_json(data) else 'msgpack'}: {err}"
         ) from err
+
+
+def _unique_pairs(pairs: list[tuple[str, object]]) -> dict[str, object]:
+    keys = [k for k, _ in pairs]
+    if len(set(keys)) != len(keys):
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        msg = f"a key given twice: {', '.join(twice)}"
+        raise RefusalError("malformed", msg)
+    return dict(pairs)
+
+
+def _no_duplicate_keys(data: bytes) -> None:
+    """Refuse a JSON object with a key given twice (``"mode":2,"mode":1``).
+
+    Which of the two a reader takes is not defined, so neither is the sender's intent.
+    """
+    try:
+        json.loads(data, object_pairs_hook=_unique_pairs)
+    except RecursionError as err:
+        raise RefusalError("malformed", "nested too deeply") from err
 
 
 def to_message(  # noqa: PLR0911 (one return per message type)
