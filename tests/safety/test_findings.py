@@ -346,6 +346,17 @@ def test_the_enable_needs_both_first_commands_every_time() -> None:
     assert not dbw.enabled()
 
 
+def test_a_repeated_engage_keeps_the_first_commands_already_sent() -> None:
+    dbw = DbwStateMachine(0)
+    dbw.user_request(True)
+    dbw.state_cmd_sent()
+    dbw.control_cmd_sent()
+    dbw.user_request(True)  # the stack repeats its engage while the request is out
+    assert dbw.enabled()
+    dbw.control_cmd_sent()
+    assert dbw.state is DbwState.ENABLE_SENT
+
+
 def test_a_low_pass_reset_starts_again_from_its_initial_value() -> None:
     f = LowPassFilter(1.0)
     f.update(5.0, 0)

@@ -633,6 +633,18 @@ def test_new_request_value_restarts_its_clock(sm: SafetyStateMachine) -> None:
     )
 
 
+def test_a_repeated_request_keeps_its_clock(sm: SafetyStateMachine) -> None:
+    # A stack repeating its request every cycle must not push the timeout away forever.
+    sm.update(None, VehicleStateReport(stamp_ns=T0, blinker=Blinker.OFF))
+    sm.compute_safe_commands(VCC(), VehicleStateCommand(stamp_ns=T0, blinker=Blinker.LEFT))
+    sm.compute_safe_commands(
+        VCC(), VehicleStateCommand(stamp_ns=T0 + 2000 * MS, blinker=Blinker.LEFT)
+    )
+    sm.update(None, VehicleStateReport(stamp_ns=T0 + 3001 * MS, blinker=Blinker.OFF))
+    (finding,) = sm.findings()
+    assert (finding.report, finding.field) == (R.STATE_TRANSITION_TIMEOUT, "blinker")
+
+
 def test_withdrawn_request_never_times_out(sm: SafetyStateMachine) -> None:
     sm.update(None, VehicleStateReport(stamp_ns=T0, headlight=Headlight.OFF))
     sm.compute_safe_commands(VCC(), VehicleStateCommand(stamp_ns=T0, headlight=Headlight.ON))

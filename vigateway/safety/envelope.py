@@ -263,8 +263,9 @@ def _settle(
         return absolute.place(prev)
     close = limited.meet(near)
     if close.empty():
-        # The vehicle is beyond reach: go toward it at the rates.
-        value, _ = limited.place(near.lo if near.lo > limited.hi else near.hi)
+        # The vehicle is beyond reach: go toward it at the rates (near lies wholly on one side,
+        # so any point of it is placed at the end of ``limited`` that faces it).
+        value, _ = limited.place(near.lo)
         return value, "steer_diff"
     return close.place(target)
 
@@ -289,6 +290,7 @@ class Envelope:
         self._accel = 0.0
         self._raw_front = 0
         self._raw_rear = 0
+        self._speed_mps = 0.0
         self._last_ns: int | None = None
         self._engaged_ns: int | None = None
         self._transition = False
@@ -337,6 +339,8 @@ class Envelope:
     def _follow(self, m: Measured) -> None:
         self._engaged_ns = None
         self._transition = False
+        if math.isfinite(m.speed_mps):
+            self._speed_mps = m.speed_mps
         if m.tire_angle_rad is not None and math.isfinite(m.tire_angle_rad):
             self._angle = m.tire_angle_rad
         if m.rear_angle_rad is not None and math.isfinite(m.rear_angle_rad):
@@ -349,7 +353,9 @@ class Envelope:
     def _shape(
         self, command: ControlCommand, dt: float, m: Measured, found: list[Limited]
     ) -> ControlCommand:
-        st = _Step(dt, m.speed_mps if math.isfinite(m.speed_mps) else 0.0, m, found)
+        if math.isfinite(m.speed_mps):
+            self._speed_mps = m.speed_mps
+        st = _Step(dt, self._speed_mps, m, found)  # a speed it cannot read: the last it could
         match command:
             case AckermannControlCommand():
                 lat, lon = command.lateral, command.longitudinal
