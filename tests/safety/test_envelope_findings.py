@@ -209,3 +209,25 @@ def test_a_schedule_needs_one_value_per_reference_speed() -> None:
     with pytest.raises(ValueError, match="zip"):
         Schedule.of(1.0, 2.0)
     assert Schedule.of(1.0, 2.0, speeds=(0.0, 10.0)).points == ((0.0, 1.0), (10.0, 2.0))
+
+
+def test_a_first_speed_it_cannot_read_is_standstill() -> None:
+    # The gateway's measured speed starts at 0 and stays finite; should none ever be read, the
+    # envelope starts from standstill (80 m/s^3 of jerk below 0.1 m/s), not from 1 m/s.
+    env = Envelope(EnvelopeConfig(wheelbase_m=L))
+    env.step(ack(), 0, Measured(math.nan), engaged=False)
+    out, _ = env.step(ack(accel=-3.0), STEP, Measured(math.nan), engaged=True)
+    assert out.longitudinal.acceleration == pytest.approx(-80 * 0.02)  # braking: nominal jerk
+
+
+def test_a_value_that_lands_on_the_command_is_no_report() -> None:
+    # The speed rises past the held angle; the stack asks exactly the new limit: the output
+    # moves to it at once, and nothing was limited.
+    cfg = EnvelopeConfig(wheelbase_m=L)
+    env, clock = engaged(cfg, Measured(1.0))
+    for _ in range(200):
+        step(env, clock, ack(0.5), Measured(1.0))
+    edge = math.atan(4.0 * L / 900.0)
+    out, found = step(env, clock, ack(edge), Measured(30.0))
+    assert out.lateral.steering_tire_angle == edge
+    assert found == ()
