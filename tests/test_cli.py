@@ -296,3 +296,34 @@ def test_the_manual_page_has_every_subcommand_and_option(tmp_path: Path) -> None
         assert name in page
         for option in _options(parser) - {"-h", "--help"}:
             assert option.replace("-", r"\-") in page or option in page, (name, option)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["replay", "play", "x.log", "--start", "nan"],  # hung on a long log, exited 0 on a short
+        ["replay", "play", "x.log", "--stop", "inf"],
+        ["replay", "play", "x.log", "--speed", "1e-300"],  # OverflowError in the player
+        ["replay", "play", "x.log", "--speed", "0"],
+        ["replay", "play", "x.log", "--skip-first", "-1"],
+        ["replay", "gateway", "x.log", "--config", "c.toml", "--speed", "1e-300"],
+        ["replay", "gateway", "x.log", "--config", "c.toml", "--speed", "1e400"],
+        ["sim", "--duration", "inf"],
+        ["sim", "--duration", "nan"],
+    ],
+)
+def test_every_number_option_refuses_nan_infinity_and_overflow(
+    capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {argv[-2]}: not " in err
+    assert "Traceback" not in err
+
+
+def test_a_number_option_at_its_bounds_is_taken() -> None:
+    parser = build_parser()
+    args = parser.parse_args(["replay", "play", "x.log", "--speed", "1000", "--start=-1e12"])
+    assert (args.speed, args.start) == (1000.0, -1e12)

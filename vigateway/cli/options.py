@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Literal
 
 if TYPE_CHECKING:
@@ -35,6 +36,35 @@ def positive_number(text: str) -> float:
         msg = f"not a number > 0: {text!r}"
         raise argparse.ArgumentTypeError(msg)
     return value
+
+
+def bounded(low: float, high: float, what: str) -> Callable[[str], float]:
+    """An argparse type: a number from ``low`` to ``high``, else one line.
+
+    NaN, infinities and values past either end are refused: a speed of 1e-300 overflows a
+    division, a start time of nan never comes.
+    """
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except (ValueError, OverflowError):
+            value = math.nan
+        if not (math.isfinite(value) and low <= value <= high):
+            msg = f"not {what} ({low:g} to {high:g}): {text!r}"
+            raise argparse.ArgumentTypeError(msg)
+        return value
+
+    parse.__name__ = what  # argparse names the type in its messages
+    return parse
+
+
+SPEED_FACTOR = bounded(1e-3, 1e3, "a speed factor")
+"""How much faster than recorded a log plays."""
+LOG_TIME = bounded(-1e12, 1e12, "a time in seconds")
+"""A log time or a span of one (a year is 3e7 s; a log's clock may be the epoch's)."""
+DURATION = bounded(0.0, 1e7, "a duration in seconds")
+"""How long to run (about 115 days at most)."""
 
 
 def jobs_number(text: str) -> int:

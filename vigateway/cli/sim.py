@@ -17,7 +17,7 @@ import can
 
 from vigateway.bus import open_bus
 from vigateway.cli.ending import after_stop, stop_on_signals
-from vigateway.cli.options import add_bus_arguments, bus_settings
+from vigateway.cli.options import DURATION, add_bus_arguments, bus_settings
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
 from vigateway.messages import NS_PER_MS
@@ -45,7 +45,10 @@ def add_subparser(
     )
     add_bus_arguments(parser)
     parser.add_argument(
-        "--duration", type=float, metavar="S", help="stop after S seconds (default: run until ^C)"
+        "--duration",
+        type=DURATION,
+        metavar="S",
+        help="stop after S seconds (default: run until ^C)",
     )
     for name, text in _FAULTS.items():
         parser.add_argument(

@@ -16,7 +16,7 @@ import can
 import msgspec
 
 from vigateway.bus import BusSettings
-from vigateway.cli.options import add_log_options, positive_number
+from vigateway.cli.options import SPEED_FACTOR, add_log_options
 from vigateway.config import Config, load_config
 from vigateway.replay.logs import Frames, check_not_an_input
 from vigateway.replay.player import PlayStats, frames_of, play
@@ -40,7 +40,7 @@ def add_parser(
     gw.add_argument("--dbc", metavar="PATH", help="use this DBC instead of the mapping's")
     gw.add_argument(
         "--speed",
-        type=positive_number,
+        type=SPEED_FACTOR,
         default=1.0,
         help="faster (2) or slower (0.5) than recorded",
     )

@@ -9,7 +9,15 @@ from collections.abc import Iterator
 import can
 
 from vigateway.bus import BusSettings, open_bus
-from vigateway.cli.options import add_bus_arguments, add_log_options, bus_settings, positive_number
+from vigateway.cli.options import (
+    DURATION,
+    LOG_TIME,
+    SPEED_FACTOR,
+    add_bus_arguments,
+    add_log_options,
+    bus_settings,
+    positive_number,
+)
 from vigateway.errors import BusError
 from vigateway.replay.logs import Frames
 from vigateway.replay.player import frames_of, play
@@ -29,7 +37,7 @@ def add_parser(
     )
     play.add_argument("logs", nargs="+", metavar="LOG", help="candump -l/-L (.gz), ASC, BLF, TRC")
     add_bus_arguments(play, config=False)
-    play.add_argument("--speed", type=float, default=1.0, help="faster (2) or slower (0.5)")
+    play.add_argument("--speed", type=SPEED_FACTOR, default=1.0, help="faster (2) or slower (0.5)")
     play.add_argument("--loop", type=int, default=1, metavar="N", help="play N times (0: forever)")
     play.add_argument(
         "-s",
@@ -39,10 +47,10 @@ def add_parser(
         help="cut gaps longer than S seconds to S (as can.player's --skip)",
     )
     play.add_argument(
-        "--skip-first", type=float, default=0.0, metavar="S", help="start S seconds into the log"
+        "--skip-first", type=DURATION, default=0.0, metavar="S", help="start S seconds into the log"
     )
-    play.add_argument("--start", type=float, metavar="T", help="from log time T")
-    play.add_argument("--stop", type=float, metavar="T", help="until log time T")
+    play.add_argument("--start", type=LOG_TIME, metavar="T", help="from log time T")
+    play.add_argument("--stop", type=LOG_TIME, metavar="T", help="until log time T")
     add_log_options(play)
     play.set_defaults(func=_run, on_interrupt="stopped playing")
 
