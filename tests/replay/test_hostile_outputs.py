@@ -65,6 +65,31 @@ def test_stdout_on_a_full_disk_is_one_line(tmp_path: Path) -> None:
     assert "Exception ignored" not in proc.stderr
 
 
+@pytest.mark.parametrize("out", ["/dev/full", "stdout"])
+def test_the_vi_view_on_a_full_disk_is_one_line(tmp_path: Path, out: str) -> None:
+    # replay vi --out /dev/full once ended in an OSError traceback from the sink's close.
+    log = tmp_path / "drive.log"
+    vehicle_log(log, 1.0)
+    command = [sys.executable, "-m", "vigateway", "replay", "vi", str(log)]
+    command += ["--config", "configs/sim.toml", "--no-progress"]
+    with Path("/dev/full").open("wb") as full:
+        proc = subprocess.run(
+            command + (["--out", out] if out != "stdout" else []),
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+            check=False,
+            cwd=ROOT,
+        )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1] == (
+        f"error: {out}: cannot write: No space left on device"
+    )
+    assert "Traceback" not in proc.stderr
+    assert "Exception ignored" not in proc.stderr
+
+
 def _small_files() -> None:
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
     resource.setrlimit(resource.RLIMIT_FSIZE, (8_000, 8_000))

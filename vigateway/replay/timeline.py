@@ -109,16 +109,27 @@ class RecordSink:
         else:
             out.mkdir(parents=True, exist_ok=True)
 
+    def _failed(self, err: OSError) -> OutputError:
+        """A write that failed (a full disk, /dev/full, a closed pipe), as one line."""
+        name = self.out if self.out is not None else "stdout"
+        return OutputError(f"{name}: cannot write: {err.strerror or err}")
+
     def write(self, record: dict[str, Any]) -> None:
         """Write one record (buffered per type for Parquet)."""
         if self.kind == "jsonl":
-            self._file.write(self._encoder.encode(record) + b"\n")
+            try:
+                self._file.write(self._encoder.encode(record) + b"\n")
+            except OSError as err:
+                raise self._failed(err) from err
             return
         flat = _flatten(record)
         pending = self._pending.setdefault(str(record["type"]), [])
         pending.append(flat)
         if len(pending) >= 50_000:
-            self._flush(str(record["type"]))
+            try:
+                self._flush(str(record["type"]))
+            except OSError as err:
+                raise self._failed(err) from err
 
     def _flush(self, kind: str) -> None:
         import pyarrow as pa  # noqa: PLC0415
@@ -137,16 +148,22 @@ class RecordSink:
         writer.write_table(table.cast(writer.schema))
 
     def close(self) -> None:
-        """Flush and close everything written."""
-        if self.kind == "jsonl":
-            self._file.flush()
-            if self.out:
-                self._file.close()
-            return
-        for kind in list(self._pending):
-            self._flush(kind)
-        for writer in self._writers.values():
-            writer.close()
+        """Flush and close everything written; a failure is an OutputError, after closing."""
+        try:
+            if self.kind == "jsonl":
+                try:
+                    self._file.flush()
+                finally:
+                    if self.out:
+                        self._file.close()
+                return
+            for kind in list(self._pending):
+                self._flush(kind)
+        except OSError as err:
+            raise self._failed(err) from err
+        finally:
+            for writer in self._writers.values():
+                writer.close()
 
 
 def _flatten(record: dict[str, Any], prefix: str = "") -> dict[str, Any]:
