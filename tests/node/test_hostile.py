@@ -22,7 +22,7 @@ from vigateway.node.local import local_system
 from vigateway.node.system import open_system
 from vigateway.safety.supervisor import Phase, StopReason
 
-from .harness import BASE, Rig, drive, loop_ns, running
+from .harness import BASE, Rig, captured_logs, drive, loop_ns, running
 from .loopbus import LoopBus
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.looptime(start=1000)]
@@ -215,17 +215,22 @@ async def test_a_gateway_refuses_to_start_beside_another_sender_of_its_ids() -> 
     async with running() as rig:  # the first gateway sends its command ids on the channel
         await rig.stream(0.3)
         config = _config()
-        async with open_system(
-            config,
-            bus=BusSettings(interface="loop", channel=rig.channel),
-            open_bus=lambda settings: LoopBus(settings.channel),
-            clock=loop_ns,
-        ) as system:
-            with pytest.raises(BusError, match="already on the bus"):
-                await system.task
-            second = system.gateway
-            assert not second._tx_started
-            assert second.counts["tx_ok"] == 0
+        with captured_logs() as logs:
+            async with open_system(
+                config,
+                bus=BusSettings(interface="loop", channel=rig.channel),
+                open_bus=lambda settings: LoopBus(settings.channel),
+                clock=loop_ns,
+            ) as system:
+                with pytest.raises(BusError, match="already on the bus"):
+                    await system.task
+                second = system.gateway
+                assert not second._tx_started
+                assert second.counts["tx_ok"] == 0
+        # It says it does not start; it stops nothing (it never drove anything).
+        said = [e for e in logs if e["event"] == "foreign_sender"]
+        assert said
+        assert {e["action"] for e in said} == {"not starting: another node drives it"}
         # The first gateway was not disturbed: it never saw a second sender of its ids.
         assert rig.gateway.supervisor.reason is None
         assert rig.gateway.platform.counters.get("foreign_tx_id", 0) == 0

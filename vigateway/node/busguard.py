@@ -48,6 +48,8 @@ class BusGuard:
         b = config.bus
         self.health = BusHealth(BusHealthConfig(b.error_passive_limit_ms, b.error_frames_per_s))
         self.foreign_ids: set[int] = set()
+        self.sending = False
+        """Set once the start-up listening passed and the gateway drives the bus."""
         self._on_frame = on_frame
         self._on_recovered = on_recovered
         self._cycles_ok = True
@@ -106,7 +108,9 @@ class BusGuard:
         if len(self.foreign_ids) < _MAX_FOREIGN_IDS:
             self.foreign_ids.add(frame.arbitration_id)
         if not self.foreign(now_ns):
-            self.log.error("foreign_sender", id=f"0x{frame.arbitration_id:X}", action="safe stop")
+            # Before the gateway's first frame this is the start-up listening: nothing to stop.
+            action = "safe stop" if self.sending else "not starting: another node drives it"
+            self.log.error("foreign_sender", id=f"0x{frame.arbitration_id:X}", action=action)
         self._foreign_ns = now_ns
 
     def foreign(self, now_ns: int) -> bool:

@@ -320,6 +320,7 @@ class Gateway:
             )
             raise BusError(msg)
         self.guard.foreign_ids.clear()
+        self.guard.sending = True
 
     async def _last_resort(self, err: BaseException) -> None:
         """A task failed (or the gateway was cancelled): stop the car, then hand it back.
