@@ -112,6 +112,28 @@ def test_chunks_split_at_line_ends_and_number_lines_across_them(tmp_path: Path) 
     assert data == [k % 256 for k in range(5000) if k != 3000]
 
 
+@pytest.mark.parametrize("size", [5_000, 4096 * 3 + 17, 2_000_000])
+@pytest.mark.parametrize("where", ["middle", "last"])
+def test_an_overlong_line_is_one_bad_line_and_the_rest_is_read(
+    tmp_path: Path, size: int, where: str
+) -> None:
+    # A 300 MB line once cost 10-16 s and 750 MB: each read copied the carried piece again.
+    log = tmp_path / "huge.log"
+    lines = [f"(1733000000.{k:06d}) can0 123#{k % 256:02X}" for k in range(3000)]
+    at = 1500 if where == "middle" else 2999
+    lines[at] = "(1733000000.000000) can0 123#" + "A" * size
+    log.write_text("\n".join(lines) + ("\n" if where == "middle" else ""))
+    bad: list[BadLine] = []
+    batches = list(read_candump(log, on_bad=bad.append, chunk_bytes=4096))
+    assert [x.line for x in bad] == [at + 1]
+    if size > 2 * 4096:  # never held whole: refused for its length as it streams by
+        assert bad[0].reason == "longer than 4096 bytes: not a candump line"
+    data = [int(b.data[i, 0]) for b in batches for i in range(len(b))]
+    assert data == [k % 256 for k in range(3000) if k != at]
+    numbers = [int(b.line[i]) for b in batches for i in range(len(b))]
+    assert numbers == [k + 1 for k in range(3000) if k != at]  # the lines after keep theirs
+
+
 def _parse(*lines: str) -> tuple[list[tuple[int, bool, int, bytes, int]], list[BadLine]]:
     bad: list[BadLine] = []
     batch, _ = parse_chunk(("\n".join(lines) + "\n").encode(), 1, bad.append)

@@ -36,6 +36,8 @@ _OVER_29_BITS = 0xC0000000
 """Bits 30 and 31 of an 8-digit id: no CAN id has them (can-utils reads bit 30 as RTR)."""
 FD_LENGTHS = frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64})
 CHUNK_BYTES = 1 << 23
+MAX_LINE_BYTES = 4096
+"""The longest line taken as a candump line (a CAN FD frame's is under 200 bytes)."""
 
 _HEX = np.full(256, 255, np.uint8)
 for _i, _c in enumerate(b"0123456789abcdef"):
@@ -166,10 +168,16 @@ def _chunks(  # noqa: PLR0913, PLR0917 (the reader's state)
     limit: int | None = None,
     first: bool = True,
 ) -> Iterator[FrameBatch]:
-    """``first``: the chunks begin the file (its start is checked: binary data, no frames)."""
+    """``first``: the chunks begin the file (its start is checked: binary data, no frames).
+
+    A line longer than :data:`MAX_LINE_BYTES` is no candump line: it is reported as bad with
+    its number and passed over as it streams by, never held whole (the carried-over piece of a
+    line stays under that bound, so every byte is copied a bounded number of times).
+    """
     carry = b""
     line_base = 1
     damage: Exception | None = None
+    skipping = False  # inside an overlong line: drop bytes up to its newline
     while True:
         size = chunk_bytes if limit is None else min(chunk_bytes, limit)
         block, damage = _read(f, size) if size else (b"", None)
@@ -179,32 +187,61 @@ def _chunks(  # noqa: PLR0913, PLR0917 (the reader's state)
         if on_progress is not None and block:
             on_progress(len(block))
         data = carry + block
-        if not final:
-            cut = data.rfind(b"\n")
-            if cut < 0:
-                carry = data
+        carry = b""
+        if skipping:
+            end = data.find(b"\n")
+            skipping = end < 0 and not final
+            if skipping:
                 continue
-            carry, data = data[cut + 1 :], data[: cut + 1]
-        if first and b"\0" in data[:4096]:
-            raise LogError(f"{path}: not a candump log (binary data)")
+            data, line_base = data[end + 1 :] if end >= 0 else b"", line_base + 1
+        data, carry, overlong = _whole_lines(data, final)
+        if not data and not overlong and not final:
+            continue
         bad: list[BadLine] = []
         batch, lines = parse_chunk(data, line_base, bad.append)
-        if first and len(batch) == 0 and bad:
-            b = bad[0]
-            msg = f"{path}: not a candump log (line {b.line}: {b.reason}: {b.text[:60]!r})"
-            raise LogError(msg)
+        if first:
+            _refuse_what_is_no_candump(path, data, len(batch), bad)
         first = first and len(batch) == 0 and not bad
         for b in bad:
             on_bad(b)
         line_base += lines
         if len(batch):
             yield batch
+        if overlong:
+            reason = f"longer than {MAX_LINE_BYTES} bytes: not a candump line"
+            on_bad(BadLine(line_base, overlong[:60].decode(errors="replace"), reason))
+            skipping = True
         if damage is not None:
             # The frames before the damage are out; then the error, with where it was found.
             msg = f"{path}: cannot read past line {line_base - 1}: {damage}"
             raise LogError(msg) from damage
         if final:
             return
+
+
+def _refuse_what_is_no_candump(path: Path, data: bytes, frames: int, bad: list[BadLine]) -> None:
+    """The start of a file: binary data, or bad lines and no frame, is no candump log."""
+    if b"\0" in data[:4096]:
+        raise LogError(f"{path}: not a candump log (binary data)")
+    if frames == 0 and bad:
+        b = bad[0]
+        msg = f"{path}: not a candump log (line {b.line}: {b.reason}: {b.text[:60]!r})"
+        raise LogError(msg)
+
+
+def _whole_lines(data: bytes, final: bool) -> tuple[bytes, bytes, bytes]:
+    """The whole lines of ``data``, and the piece of a line carried to the next read.
+
+    The third value is that piece instead, when it is already longer than a line may be. At
+    the end of the file everything is lines.
+    """
+    if final:
+        return data, b"", b""
+    cut = data.rfind(b"\n")
+    lines, carry = (b"", data) if cut < 0 else (data[: cut + 1], data[cut + 1 :])
+    if len(carry) > MAX_LINE_BYTES:
+        return lines, b"", carry
+    return lines, carry, b""
 
 
 def _read(f: _Readable, size: int) -> tuple[bytes, Exception | None]:
