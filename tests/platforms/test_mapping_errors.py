@@ -143,7 +143,7 @@ def test_good_mapping_loads(tmp_path: Path) -> None:
             "cycle_ms = 20\nenable",
             "cycle_ms = 0\nenable",
             "tx[0].cycle_ms",
-            "Expected `float` > 0.0",
+            "Expected `float` >= 1.0",
         ),
         (
             'signals.AccelCmd = "accel_mps2"',
@@ -174,6 +174,40 @@ def test_good_mapping_loads(tmp_path: Path) -> None:
             'signals.AccelCmd = { field = "accel_mps2", scale = 0 }',
             "tx[0].signals.AccelCmd.scale",
             "must not be 0",
+        ),
+        # Values that switched a safety rule off and passed `check` (hostile round 2, item 5).
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = { field = "accel_mps2", scale = 1e-12 }',
+            "tx[0].signals.AccelCmd.scale",
+            "must be from 1e-09 to 1e+09 in magnitude",
+        ),
+        (
+            'signals.VelocityMps = "odometry.velocity_mps"',
+            'signals.VelocityMps = { field = "odometry.velocity_mps", scale = 1e308, '
+            "degrees = true }",
+            "rx[0].signals.VelocityMps.scale",
+            "Expected `float` <= 1000000000.0",
+        ),
+        (
+            'signals.AccelCmd = "accel_mps2"',
+            'signals.AccelCmd = { field = "accel_mps2", offset = nan }',
+            "tx[0].signals.AccelCmd.offset",
+            "Expected `float`",
+        ),
+        ("cycle_ms = 20\nenable", "cycle_ms = inf\nenable", "tx[0].cycle_ms", "<= 10000.0"),
+        (
+            'message = "VEH_Odometry"\ncycle_ms = 20\n',
+            'message = "VEH_Odometry"\ncycle_ms = 20\nstale_after_ms = 1e300\n',
+            "rx[0].stale_after_ms",
+            "<= 60000.0",
+        ),
+        ('name = "test"', 'name = "test"\nwheelbase_m = inf', "platform.wheelbase_m", "<= 20"),
+        (
+            'name = "test"',
+            'name = "test"\ndbw_debounce = 1000000',
+            "platform.dbw_debounce",
+            "<= 1000",
         ),
         (
             'message = "VEH_Odometry"\ncycle_ms = 20\n',

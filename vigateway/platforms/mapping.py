@@ -92,6 +92,12 @@ from vigateway.messages import Blinker, ControlKind, Gear, Headlight, Mode, Repo
 from vigateway.platforms.integrity import CHECKSUMS, ChecksumKind
 
 _Positive = Annotated[float, msgspec.Meta(gt=0)]
+_Finite = Annotated[float, msgspec.Meta(ge=-1e9, le=1e9)]
+"""A number a signal's value is computed with: finite and bounded (1e300 switches a rule off)."""
+_CycleMs = Annotated[float, msgspec.Meta(ge=1, le=10_000)]
+_StaleMs = Annotated[float, msgspec.Meta(ge=1, le=60_000)]
+_MIN_SCALE = 1e-9
+_MAX_SCALE = 1e9
 CommandKind = Literal["control", "raw", "state", "heartbeat"]
 
 CONTROL_FIELDS = frozenset(
@@ -172,9 +178,11 @@ class SignalSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     """What one signal carries."""
 
     field: str | None = None
-    value: float | None = None
-    scale: float = 1.0
-    offset: float = 0.0
+    value: _Finite | None = None
+    scale: _Finite = 1.0
+    """From 1e-9 to 1e9 in magnitude: a scale past either end reads a signal's whole range as
+    zero, or as infinities."""
+    offset: _Finite = 0.0
     invert: bool = False
     steering_ratio: bool = False
     degrees: bool = False
@@ -184,15 +192,15 @@ class SignalSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     sign_from_gear: bool = False
     """Received: a speed without a sign, negative while the vehicle reports Reverse (sent as
     its magnitude, by the simulated vehicle)."""
-    floor: float | None = None
+    floor: _Finite | None = None
     """Sent, with ``absolute``: the physical value is at least this (0 would mean no limit)."""
-    default: float | None = None
+    default: _Finite | None = None
     """Sent, with ``absolute``: the physical value when the field is 0 or the command has none
     (a limit the stack left unset)."""
     sign: Literal["positive", "negative"] | None = None
     """Sent, with ``limit``: the field's magnitude when it has this sign and is under the limit,
     else the limit."""
-    limit: float | None = None
+    limit: _Finite | None = None
     engaged_only: bool = False
     """Sent, with ``value``: the constant only while engaged, neutral otherwise."""
     disengage: bool = False
@@ -214,13 +222,13 @@ class MessageSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """One sent or received message."""
 
     message: str
-    cycle_ms: _Positive
+    cycle_ms: _CycleMs
     command: CommandKind | None = None
     enable: str | None = None
     counter: str | None = None
     checksum: ChecksumSpec | None = None
     signals: dict[str, str | SignalSpec] = msgspec.field(default_factory=dict)
-    stale_after_ms: _Positive | None = None
+    stale_after_ms: _StaleMs | None = None
     """Received: overdue after this long without a good frame (default: 3 cycles)."""
     control_kinds: list[ControlKind] | None = None
     """Sent control messages: only for a gateway taking one of these control command kinds
@@ -245,10 +253,10 @@ class PlatformSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_o
     dbc: str | DbcResource
     """Path of the DBC, relative to the mapping file, or a package's file
     (``{ resource = "vigateway_dbw.dbc" }``); a config or ``--dbc`` may override it."""
-    wheelbase_m: _Positive = 2.7
-    steering_ratio: _Positive = 1.0
-    dbw_debounce: Annotated[int, msgspec.Meta(ge=0)] = 3
-    max_rejections: Annotated[int, msgspec.Meta(ge=1)] = 3
+    wheelbase_m: Annotated[float, msgspec.Meta(ge=0.5, le=20)] = 2.7
+    steering_ratio: Annotated[float, msgspec.Meta(ge=0.1, le=100)] = 1.0
+    dbw_debounce: Annotated[int, msgspec.Meta(ge=0, le=1000)] = 3
+    max_rejections: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 3
     """Consecutive rejected frames of one message that make its report stale."""
 
 
@@ -850,6 +858,11 @@ class _Loader:
             factor *= 180.0 / math.pi
         if factor == 0:
             raise self.error(f"{key}.scale", "must not be 0")
+        if not _MIN_SCALE <= abs(spec.scale) <= _MAX_SCALE:
+            # Past either end a signal's whole range reads as zero (or as infinities): a speed
+            # that reads 0 at 4.7 m/s lets a shift to Park through.
+            msg = f"must be from {_MIN_SCALE:g} to {_MAX_SCALE:g} in magnitude, got {spec.scale!r}"
+            raise self.error(f"{key}.scale", msg)
         return Conversion(factor=factor, offset=spec.offset)
 
 
