@@ -807,6 +807,17 @@ class _Loader:
         if spec.engaged_only and spec.value is None:
             raise self.error(f"{key}.engaged_only", "engaged_only needs a value")
 
+    def _check_scale(self, scale: float, factor: float, key: str) -> None:
+        """A scale that reads a signal's whole range as zero, or as infinities, is an error.
+
+        A speed that reads 0 at 4.7 m/s lets a shift to Park through.
+        """
+        if factor == 0:
+            raise self.error(f"{key}.scale", "must not be 0")
+        if not _MIN_SCALE <= abs(scale) <= _MAX_SCALE:
+            msg = f"must be from {_MIN_SCALE:g} to {_MAX_SCALE:g} in magnitude, got {scale!r}"
+            raise self.error(f"{key}.scale", msg)
+
     def conversion(
         self, signal: Signal, spec: SignalSpec, target: str, key: str, platform: PlatformSpec
     ) -> Conversion:
@@ -856,13 +867,7 @@ class _Loader:
             factor *= platform.steering_ratio
         if spec.degrees:
             factor *= 180.0 / math.pi
-        if factor == 0:
-            raise self.error(f"{key}.scale", "must not be 0")
-        if not _MIN_SCALE <= abs(spec.scale) <= _MAX_SCALE:
-            # Past either end a signal's whole range reads as zero (or as infinities): a speed
-            # that reads 0 at 4.7 m/s lets a shift to Park through.
-            msg = f"must be from {_MIN_SCALE:g} to {_MAX_SCALE:g} in magnitude, got {spec.scale!r}"
-            raise self.error(f"{key}.scale", msg)
+        self._check_scale(spec.scale, factor, key)
         return Conversion(factor=factor, offset=spec.offset)
 
 
