@@ -8,6 +8,7 @@ prints), then signals it. No timing is asserted.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -18,6 +19,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import psutil
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -191,3 +193,41 @@ def test_replay_decode_puts_the_sigterm_handler_back(tmp_path: Path) -> None:
     out = tmp_path / "out.jsonl"
     assert main(["replay", "decode", str(log), "--dbc", dbc, "--out", str(out)]) == 0
     assert signal.getsignal(signal.SIGTERM) is before  # a caller's handler is its own again
+
+
+def test_workers_end_with_a_parent_that_was_killed(tmp_path: Path) -> None:
+    # SIGKILL leaves the parent no say: its workers, blocked on a FIFO log, used to wait forever.
+    from tests.replay.logs import vehicle_log  # noqa: PLC0415
+
+    first, silent = tmp_path / "first.log", tmp_path / "silent.log"
+    vehicle_log(first, 0.5)
+    os.mkfifo(silent)
+    writer = os.open(silent, os.O_RDWR)
+    lines = b"".join(b"(%d.000000) vcan0 200#%016X\n" % (1733000000 + k, k) for k in range(400_000))
+    threading.Thread(target=os.write, args=(writer, lines), daemon=True).start()
+    out = tmp_path / "out"
+    dbc = str(ROOT / "dbc" / "vigateway_dbw.dbc")
+    argv = ["replay", "decode", str(first), str(silent), "--dbc", dbc, "--no-progress"]
+    process = subprocess.Popen(
+        [sys.executable, "-m", "vigateway", *argv, "--jobs", "2", "--out", str(out)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        _until(_lines(process.stderr), f"{first}: ")  # the first log is decoded
+        deadline = time.monotonic() + 300
+        while not list(out.glob("message=*/part-00001.parquet")):
+            assert time.monotonic() < deadline, "the silent log's output never began"
+            time.sleep(0.05)
+        workers = psutil.Process(process.pid).children()
+        assert workers
+        process.kill()
+        process.wait(timeout=60)
+        _, alive = psutil.wait_procs(workers, timeout=30)
+        assert not alive, [p.pid for p in alive]
+    finally:
+        os.close(writer)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)

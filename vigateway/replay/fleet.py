@@ -14,6 +14,7 @@ a function over files (Dask, Spark).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import functools
 import glob
 import importlib
@@ -218,6 +219,25 @@ def _worker_init(progress: Any, stop: Any) -> None:  # noqa: ANN401 (multiproces
     _progress, _stop = progress, stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_sigterm)
+    _die_with_parent()
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """A worker ends when its parent does, however the parent ended (a SIGKILL included).
+
+    Without this a worker blocked reading a FIFO log outlives a killed parent forever. Linux
+    only (prctl); elsewhere a worker notices at its next task.
+    """
+    parent = multiprocessing.parent_process()
+    if sys.platform != "linux" or parent is None:
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent.pid:  # the parent went before the request was made
+        os._exit(1)
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
