@@ -231,3 +231,4 @@ def test_workers_end_with_a_parent_that_was_killed(tmp_path: Path) -> None:
         os.close(writer)
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGKILL)
+        process.communicate(timeout=60)  # and its stderr pipe closed
