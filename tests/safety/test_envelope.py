@@ -213,16 +213,23 @@ def test_the_lateral_acceleration_limit(speed: float, side: float) -> None:
         assert ("lateral_acceleration" in limits) == (not should_pass)
 
 
-@pytest.mark.parametrize("speed", [0.0, 0.1, 1.0, 30.0])
+@pytest.mark.parametrize("speed", [0.0, 0.1, 1.0, 30.0, 40.0])
 def test_the_tire_angle_limit(speed: float) -> None:
-    # At low speed the angle limit governs (the lateral one is far beyond it).
-    limit = EnvelopeConfig().steer_rad.at(speed)
-    loose = EnvelopeConfig(wheelbase_m=L, lat_acc_mps2=Schedule.of(20.0), **LOOSE)  # type: ignore[arg-type]
+    # A long wheelbase and loose lateral limits let the angle limit govern at every speed (at
+    # 30 m/s it is tightened to 0.2 rad, under the 0.42 rad the lateral limit leaves there).
+    steer = Schedule.of(1.0, 1.0, 1.0, 0.2)
+    loose = EnvelopeConfig(
+        wheelbase_m=20.0,
+        lat_acc_mps2=Schedule.of(20.0),
+        steer_rad=steer,
+        **LOOSE,  # type: ignore[arg-type]
+    )
+    limit = steer.at(speed)
     for target in (limit - 0.01, limit + 0.01):
-        rig = Rig(loose, speed_mps=min(speed, 1.0))
-        rig.env.config.steer_rad.at(speed)
+        rig = Rig(loose, speed_mps=speed)
         out = rig.settle(ack(target))
-        assert out.lateral.steering_tire_angle == pytest.approx(min(target, 1.0))  # type: ignore[attr-defined]
+        assert out.lateral.steering_tire_angle == pytest.approx(min(target, limit))  # type: ignore[attr-defined]
+        assert ("steer_limit" in {f.limit for f in rig.found}) == (target > limit)
 
 
 @pytest.mark.parametrize("speed", [0.0, 0.3, 20.0, 30.0])
