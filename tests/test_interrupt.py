@@ -119,6 +119,16 @@ def test_ctrl_c_in_send() -> None:
     assert "Traceback" not in err
 
 
+def _silent_after_400_000_lines(path: Path) -> int:
+    """A FIFO log whose writer goes silent after 400,000 lines (a task's output begun): its
+    task cannot end by itself. The writer's descriptor, for the test to close."""
+    os.mkfifo(path)
+    writer = os.open(path, os.O_RDWR)
+    lines = b"".join(b"(%d.000000) vcan0 200#%016X\n" % (1733000000 + k, k) for k in range(400_000))
+    threading.Thread(target=os.write, args=(writer, lines), daemon=True).start()
+    return writer
+
+
 @pytest.mark.parametrize("kind", ["jsonl", "parquet"])
 @pytest.mark.parametrize(
     ("sig", "group", "status", "said"),
@@ -134,13 +144,7 @@ def test_a_stopped_decode_in_processes_leaves_no_part_and_no_worker(
 
     first, silent = tmp_path / "first.log", tmp_path / "silent.log"
     vehicle_log(first, 0.5)
-    # A log whose writer goes silent after 400,000 lines (its tables or JSONL part begun):
-    # its task cannot end by itself.
-    os.mkfifo(silent)
-    writer = os.open(silent, os.O_RDWR)
-    lines = b"".join(b"(%d.000000) vcan0 200#%016X\n" % (1733000000 + k, k) for k in range(400_000))
-    feeding = threading.Thread(target=os.write, args=(writer, lines), daemon=True)
-    feeding.start()
+    writer = _silent_after_400_000_lines(silent)
     out = tmp_path / ("out.jsonl" if kind == "jsonl" else "out")
     begun = "message=*/part-00001.parquet" if kind == "parquet" else ".vigateway-*/part-00001.*"
     dbc = str(ROOT / "dbc" / "vigateway_dbw.dbc")
@@ -201,10 +205,7 @@ def test_workers_end_with_a_parent_that_was_killed(tmp_path: Path) -> None:
 
     first, silent = tmp_path / "first.log", tmp_path / "silent.log"
     vehicle_log(first, 0.5)
-    os.mkfifo(silent)
-    writer = os.open(silent, os.O_RDWR)
-    lines = b"".join(b"(%d.000000) vcan0 200#%016X\n" % (1733000000 + k, k) for k in range(400_000))
-    threading.Thread(target=os.write, args=(writer, lines), daemon=True).start()
+    writer = _silent_after_400_000_lines(silent)
     out = tmp_path / "out"
     dbc = str(ROOT / "dbc" / "vigateway_dbw.dbc")
     argv = ["replay", "decode", str(first), str(silent), "--dbc", dbc, "--no-progress"]
