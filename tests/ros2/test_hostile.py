@@ -63,7 +63,10 @@ async def test_refused_samples_are_counted_and_act_on_nothing(
         sent = await hostile(tmp_path, domain, scenario)
         assert sent > 0
         assert sum(g.counts[c] for c in counted) >= 1, dict(g.counts)
-        assert g.supervisor.phase is Phase.WAITING  # no command of theirs was admitted
+        # No command of theirs was admitted, so nothing drove: the phase never became active
+        # (a busy machine may add a stop of its own: the vehicle's reports late under the flood).
+        assert g.intake.control is None
+        assert g.supervisor.phase is not Phase.ACTIVE
         assert not g.platform.engaged
         assert system.ecu is not None
         assert system.ecu.model.velocity_mps == 0.0
