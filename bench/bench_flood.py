@@ -43,11 +43,19 @@ PAYLOADS = {
     "garbage": b"x",
     "engage": b'{"type": "mode_change_request", "mode": 1}',
     "subscribe": b'{"type": "subscribe"}',
+    "state": b'{"type": "vehicle_state_command", "gear": 1}',
 }
+STEADY = {"state"}
+"""Floods from 64 senders that stay (each under its own rate limit), not ever-new ports."""
 
 
-def _flood(port: int, payload: bytes, rate_hz: float, seconds: float, sent: object) -> None:
-    """In its own process: ``payload`` to the gateway from 4,096 source ports, at ``rate_hz``."""
+def _flood(  # noqa: PLR0913 (the flood's parameters)
+    port: int, payload: bytes, rate_hz: float, seconds: float, sent: object, *, steady: bool
+) -> None:
+    """In its own process: ``payload`` to the gateway at ``rate_hz``.
+
+    From ever-new source ports (4,096 per socket), or ``steady``: from the same 64 all along.
+    """
     socks = []
     for _ in range(64):
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -63,7 +71,9 @@ def _flood(port: int, payload: bytes, rate_hz: float, seconds: float, sent: obje
             with contextlib.suppress(BlockingIOError):  # the kernel's buffer is full: dropped
                 with_port.sendto(payload, ("127.0.0.1", port))
             count += 1
-            if count % 4096 == 0:  # new source ports: new senders, as many as an attacker likes
+            if (
+                not steady and count % 4096 == 0
+            ):  # new source ports: new senders, as many as an attacker likes
                 idx = (count // 4096) % len(socks)
                 socks[idx].close()
                 socks[idx] = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -101,6 +111,13 @@ class Result:
     subscribers: int
     rss_growth_mb: float
     stopped: bool
+    late_p99_ms: float
+    """The gateway's own TX lateness (its cycle's deadline to the frame's send), p99."""
+
+
+def _p99(values: object) -> float:
+    ordered = sorted(values)  # type: ignore[call-overload]
+    return float(ordered[min(len(ordered) - 1, int(len(ordered) * 0.99))]) if ordered else 0.0
 
 
 def _rss_mb() -> float:
@@ -129,6 +146,7 @@ async def run(kind: str, seconds: float, rate_hz: float) -> Result:
             proc = multiprocessing.Process(
                 target=_flood,
                 args=(g.link.udp_address[1], PAYLOADS[kind], rate_hz, seconds, sent),
+                kwargs={"steady": kind in STEADY},
             )
             proc.start()
         end = time.monotonic() + seconds
@@ -155,6 +173,7 @@ async def run(kind: str, seconds: float, rate_hz: float) -> Result:
             g.link.subscribers,
             _rss_mb() - rss0,
             stopped,
+            _p99(g.tx_lateness_ns) / 1e6,
         )
     # After the gateway ended: stopping the notifier joins its thread, which blocks the loop.
     notifier.stop()
@@ -169,12 +188,19 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=8000.0, help="flood datagrams/s")
     args = parser.parse_args()
     print(f"{args.seconds:g} s per run, flood {args.rate:,.0f} datagrams/s from many ports")
-    print("kind       sent     seen+dropped  max TX gap  senders  subscribers  RSS +MB  stopped")
+    print(
+        "kind       sent     seen+dropped  max TX gap  / none  late p99  senders  subscribers"
+        "  RSS +MB  stopped"
+    )
+    baseline = None
     for kind in PAYLOADS:
         r = asyncio.run(run(kind, args.seconds, args.rate))
+        baseline = baseline or r.max_gap_ms
+        ratio = r.max_gap_ms / baseline
         print(
-            f"{r.kind:9s} {r.sent:8d} {r.seen:12d} {r.max_gap_ms:9.1f} ms {r.senders:7d}"
-            f" {r.subscribers:12d} {r.rss_growth_mb:8.1f}  {r.stopped}"
+            f"{r.kind:9s} {r.sent:8d} {r.seen:12d} {r.max_gap_ms:9.1f} ms {ratio:6.2f}x"
+            f" {r.late_p99_ms:6.2f} ms {r.senders:7d} {r.subscribers:12d} {r.rss_growth_mb:8.1f}"
+            f"  {r.stopped}"
         )
 
 

@@ -161,6 +161,10 @@ class NodeSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """The stack asks to disengage a moving car: stop it first (the stop profile, hazards on),
     then disengage at standstill; ``hand_over``: disengage at once, for kits whose safety driver
     takes over when the stack lets go (the kit's own driver override always wins)."""
+    max_intake_hz: Annotated[float, _range(10, 100_000)] = 1000
+    """Control commands the intake takes a second from every sender and link together (a
+    fiftieth of a second's worth at once, 10 at least), and as many requests (state commands,
+    mode changes); more are refused ``busy``. A mode request that changes nothing is free."""
     on_violation_action: Literal["reject", "stop"] = "reject"
     """In raise mode: keep the last safe command (reject) or start the safe stop."""
     summary_interval_s: Annotated[float, _range(0.1, 3600)] = 10.0
@@ -208,7 +212,7 @@ class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """Senders remembered at once (rate limits, reply encodings); more are refused."""
     max_subscribers: Annotated[int, _range(1, 10_000)] = 16
     """Subscribers at once; more subscriptions are refused."""
-    max_datagrams_per_turn: Annotated[int, _range(1, 10_000)] = 32
+    max_datagrams_per_turn: Annotated[int, _range(1, 10_000)] = 8
     """Datagrams read per wake-up of a socket: a flood cannot hold the loop from the TX cycle."""
     key_file: str | None = None
     """Accept only datagrams signed with this key (HMAC-SHA256; the file mode must be 0600)."""

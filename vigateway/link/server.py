@@ -15,8 +15,11 @@ senders not yet known share one rate limit; at most ``max_subscribers`` subscrib
 datagrams, so no rate of datagrams holds the loop from the TX cycle; what the kernel dropped
 for a full receive buffer is counted (``SO_RXQ_OVFL``: ``kernel_drops``).
 
-Accepted messages go to the safety task through a bounded queue. Any datagram from an address
-that subscribed renews its subscription; subscribers receive the reports and the status.
+Before a message is queued the gateway screens it (``screen``): a mode request that changes
+nothing is done there, and one beyond the intake's budget for every sender together is refused
+``busy``. Accepted messages go to the safety task through a bounded queue. Any datagram from an
+address that subscribed renews its subscription; subscribers receive the reports and the
+status.
 
 The Unix socket's path is taken only when it is free or holds a dead socket (a regular file or
 a live gateway's socket there is an error), and removed at the end only while it is still ours.
@@ -43,6 +46,8 @@ from vigateway.config import LinkSection
 from vigateway.errors import LinkError, RefusalError
 from vigateway.link import protocol
 from vigateway.link.auth import HEADER_BYTES, Verifier, is_signed
+from vigateway.safety.intake import Rejected
+from vigateway.safety.rate import TokenBucket
 
 Address = Any  # (host, port) for UDP, a path for a Unix socket
 _UCRED = struct.Struct("iII")  # struct ucred: pid, uid, gid
@@ -76,8 +81,7 @@ class Received:
 
 @dataclass(slots=True)
 class _Sender:
-    tokens: float
-    last_ns: int
+    limit: TokenBucket
     subscribed_until_ns: int = 0
     json: bool = True
     transport: Transport | None = None
@@ -93,7 +97,7 @@ class LinkServer:
     _senders: OrderedDict[Address, _Sender] = field(default_factory=OrderedDict)
     """Known senders, the least recently heard first."""
     _subscribers: dict[Address, _Sender] = field(default_factory=dict)
-    _newcomers: _Sender = field(default_factory=lambda: _Sender(tokens=0.0, last_ns=0))
+    _newcomers: _Sender = field(init=False)
     """The one rate limit of every datagram from a sender not known yet."""
     _transports: list[Transport] = field(default_factory=list)
     _unix_id: tuple[int, int] | None = None
@@ -102,12 +106,17 @@ class LinkServer:
     """Set: only signed datagrams are accepted (see :mod:`vigateway.link.auth`)."""
     clock: Callable[[], int] = time.monotonic_ns
     """The monotonic clock arrivals are stamped with (the gateway's)."""
+    screen: Callable[[protocol.Inbound, int], Rejected | bool] = lambda _message, _now_ns: False
+    """The gateway's word before a message is queued: True, done already (nothing to act on);
+    a refusal (its budget for all senders is spent); False, queue it."""
+
+    def __post_init__(self) -> None:
+        self._newcomers = _Sender(self._limit(self.clock()))
 
     async def start(self) -> None:
         """Open the UDP endpoint (and the Unix socket, if configured)."""
         loop = asyncio.get_running_loop()
         s = self.settings
-        self._newcomers = _Sender(tokens=self._burst(), last_ns=self.clock())
         udp = socket.socket(
             socket.AF_INET6 if ":" in s.udp_host else socket.AF_INET, socket.SOCK_DGRAM
         )
@@ -179,12 +188,24 @@ class LinkServer:
         sender.transport = transport
         if isinstance(message, protocol.SubscribeIn):
             return self._subscribe(addr, sender, now_ns)
-        try:
-            self.queue.put_nowait(Received(message, addr, json, now_ns, transport))
-        except asyncio.QueueFull:
-            return self.reject(addr, transport, json, "busy", "the gateway is behind")
-        self.counts["accepted"] += 1
-        return None
+        return self._queue(Received(message, addr, json, now_ns, transport))
+
+    def _queue(self, item: Received) -> None:
+        """Hand a good message to the safety task, as the gateway's screen says."""
+        screened = self.screen(item.message, item.arrived_ns)
+        if screened is True:
+            return None
+        if screened is not False:
+            code, reason = str(screened.code), screened.reason
+        else:
+            try:
+                self.queue.put_nowait(item)
+            except asyncio.QueueFull:
+                code, reason = "busy", "the gateway is behind"
+            else:
+                self.counts["accepted"] += 1
+                return None
+        return self.reject(item.addr, item.transport, item.json, code, reason)
 
     def _refusal(
         self,
@@ -202,7 +223,7 @@ class LinkServer:
         if len(data) > self.settings.max_datagram_bytes:
             return "oversize", f"{len(data)} bytes"
         known = self._senders.get(addr)
-        if not self._take_token(known or self._newcomers, now_ns):
+        if not (known or self._newcomers).limit.take(now_ns):
             return "rate_limited", "too many datagrams"
         return None
 
@@ -214,7 +235,8 @@ class LinkServer:
             self._forget_idle(now_ns)
             if len(senders) >= self.settings.max_senders:
                 return None
-            sender = _Sender(tokens=self._burst() - 1, last_ns=now_ns)
+            sender = _Sender(self._limit(now_ns))
+            sender.limit.tokens -= 1  # this datagram's, taken from the newcomers' limit before
             senders[addr] = sender
         else:
             senders.move_to_end(addr)
@@ -227,7 +249,7 @@ class LinkServer:
         senders = self._senders
         while senders:
             addr, oldest = next(iter(senders.items()))
-            if now_ns - oldest.last_ns <= idle_ns:
+            if now_ns - oldest.limit.last_ns <= idle_ns:
                 return
             del senders[addr]
             self._subscribers.pop(addr, None)
@@ -254,17 +276,10 @@ class LinkServer:
     def _ttl_ns(self) -> int:
         return round(self.settings.subscription_ttl_s * 1e9)
 
-    def _burst(self) -> float:
-        return max(10.0, self.settings.max_rate_hz / 10)
-
-    def _take_token(self, sender: _Sender, now_ns: int) -> bool:
+    def _limit(self, now_ns: int) -> TokenBucket:
+        """A sender's rate limit, full: ``max_rate_hz``, a tenth of a second's worth at once."""
         rate = self.settings.max_rate_hz
-        sender.tokens = min(self._burst(), sender.tokens + (now_ns - sender.last_ns) / 1e9 * rate)
-        sender.last_ns = now_ns
-        if sender.tokens < 1:
-            return False
-        sender.tokens -= 1
-        return True
+        return TokenBucket(rate_hz=rate, burst=max(10.0, rate / 10), last_ns=now_ns)
 
     def reject(
         self,

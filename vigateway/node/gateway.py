@@ -44,6 +44,7 @@ from vigateway.messages import (
     AckermannControlCommand,
     ControlCommand,
     Mode,
+    ModeChangeRequest,
     VehicleControlCommand,
     VehicleStateCommand,
     ViFeature,
@@ -65,6 +66,7 @@ from vigateway.safety.intake import (
     RejectCode,
     Rejected,
 )
+from vigateway.safety.rate import TokenBucket
 from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
 
 if TYPE_CHECKING:
@@ -72,6 +74,9 @@ if TYPE_CHECKING:
 
 _ACCEL_ESTIMATE_HZ = 2.0
 """The corner of the measured speed's derivative: the acceleration the envelope starts from."""
+_SLICE_NS = 250_000
+"""The link's messages are acted on for at most this long before the loop's timers run."""
+_STOPPED = frozenset({Phase.STOPPING, Phase.HOLDING})
 _COUNTED = frozenset({RejectCode.OLD_DATA, RejectCode.OUT_OF_ORDER, RejectCode.FUTURE_STAMP})
 
 
@@ -124,12 +129,14 @@ class Gateway:
             ),
             self.sm,
         )
+        self._budgets = _intake_budgets(node.max_intake_hz, clock())
         self.envelope = Envelope(envelope_for(config, platform))
         self._measured_accel = Derivative(_ACCEL_ESTIMATE_HZ)
-        self._front_measured = platform.measures("odometry.front_wheel_angle_rad")
-        self._rear_measured = platform.measures("odometry.rear_wheel_angle_rad")
+        self._steer_measured = tuple(
+            platform.measures(f"odometry.{axle}_wheel_angle_rad") for axle in ("front", "rear")
+        )
         self.queue: asyncio.Queue[Received | None] = asyncio.Queue(config.link.queue_size)
-        self.link = LinkServer(config.link, self.queue, clock=clock)
+        self.link = LinkServer(config.link, self.queue, clock=clock, screen=self.screen)
         self.listening = asyncio.Event()
         """Set once the link's sockets are open (``link.udp_address`` is known)."""
         if config.link.key_file is not None:
@@ -395,11 +402,25 @@ class Gateway:
     # --- safety task ---------------------------------------------------------------------------
 
     async def _safety(self) -> None:
+        """Act on the link's messages; the TX cycle first.
+
+        A queue that is never empty would keep the loop here (a get from a non-empty queue
+        does not yield): after ``_SLICE_NS`` of work the task lets the timers run.
+        """
+        queue = self.queue
         while True:
-            item = await self.queue.get()
+            item = await queue.get()
+            started_ns = self.clock()
+            while item is not None:
+                self.handle(item)
+                if queue.empty():
+                    break
+                if self.clock() - started_ns > _SLICE_NS:
+                    await asyncio.sleep(0)
+                    started_ns = self.clock()
+                item = queue.get_nowait()
             if item is None:
                 return
-            self.handle(item)
 
     def _finish(self) -> None:
         """End the tasks: the loops see ``_done``, the safety task its end-of-queue marker."""
@@ -418,13 +439,44 @@ class Gateway:
         self.link.reject(item.addr, item.transport, item.json, code, reason)
 
     def handle(self, item: Received) -> None:
-        """Act on one message from the link: the intake admits it or says why not."""
-        result = self.admit(_model(item.message), item.arrived_ns)
+        """Act on one message from the link (screened by it): the intake admits it, or why not."""
+        result = self._intake_pass(_model(item.message), item.arrived_ns)
         if result is not None:
             self.reject(item, str(result.code), result.reason)
 
+    def screen(self, message: protocol.Inbound, now_ns: int) -> Rejected | bool:
+        """The link asks before it queues a message: see :meth:`_screen`."""
+        mode = Mode(message.mode) if isinstance(message, protocol.ModeChangeIn) else None
+        request = isinstance(message, (protocol.ModeChangeIn, protocol.StateIn))
+        return self._screen(mode, request=request, now_ns=now_ns)
+
     def admit(self, message: Message, arrived_ns: int) -> Rejected | None:
         """Pass one command of any link through the intake and act on it; why not, if refused."""
+        mode = message.mode if isinstance(message, ModeChangeRequest) else None
+        request = isinstance(message, (ModeChangeRequest, VehicleStateCommand))
+        screened = self._screen(mode, request=request, now_ns=arrived_ns)
+        if screened is False:
+            return self._intake_pass(message, arrived_ns)
+        return None if screened is True else screened
+
+    def _screen(self, mode: Mode | None, *, request: bool, now_ns: int) -> Rejected | bool:
+        """Before the intake: True when done already, a refusal, or False: to the intake.
+
+        A mode request that changes nothing is done at no cost; the rest come within the
+        intake's budget (``node.max_intake_hz``, every sender and link together, control
+        commands and requests each their own), else they are refused ``busy``.
+        """
+        if mode is not None and self._unchanged(mode):
+            self.counts["mode_change_repeated"] += 1
+            return True
+        kind = "request" if request else "control"
+        if self._budgets[kind].take(now_ns):
+            return False
+        self.counts[f"intake_busy_{kind}"] += 1
+        rate = self.config.node.max_intake_hz
+        return Rejected(RejectCode.BUSY, f"more than {rate:g} {kind}s a second from all")
+
+    def _intake_pass(self, message: Message, arrived_ns: int) -> Rejected | None:
         offset = None
         if self.config.node.stamp_clock == "realtime":
             offset = time.time_ns() - time.monotonic_ns()  # of this moment: a clock step moves it
@@ -440,6 +492,14 @@ class Gateway:
         elif result.fresh:
             self._fresh(arrived_ns)
         return None
+
+    def _unchanged(self, mode: Mode) -> bool:
+        """A mode request the same as the last one, with the vehicle already where it asks."""
+        if mode != self._last_mode_request or self.intake.closed:
+            return False
+        if mode == Mode.AUTONOMOUS:
+            return self.platform.engaged and self.supervisor.phase not in _STOPPED
+        return self._disengage_pending or not self.platform.engaged
 
     def _rejected(self, result: Rejected) -> None:
         if result.code in _COUNTED:
@@ -464,8 +524,6 @@ class Gateway:
         if mode != self._last_mode_request:
             self._last_mode_request = mode
             self.log.info("mode_change_request", mode=mode.name)
-        else:
-            self.counts["mode_change_repeated"] += 1
         self.publish_status()
 
     def _stop_before_disengage(self) -> bool:
@@ -577,8 +635,8 @@ class Gateway:
             accel = self._measured_accel.update(odometry.velocity_mps, stamped.received_ns)
         measured = Measured(
             odometry.velocity_mps,
-            odometry.front_wheel_angle_rad if self._front_measured else None,
-            odometry.rear_wheel_angle_rad if self._rear_measured else None,
+            odometry.front_wheel_angle_rad if self._steer_measured[0] else None,
+            odometry.rear_wheel_angle_rad if self._steer_measured[1] else None,
             accel,
         )
         shaped, found = self.envelope.step(control, now_ns, measured, engaged=self.platform.engaged)
@@ -675,6 +733,16 @@ class Gateway:
         await asyncio.sleep(3 * self.config.node.cycle_time_ms / 1000)  # disengaged frames out
         self.publish_status()
         self._finish()
+
+
+def _intake_budgets(rate_hz: float, start_ns: int) -> dict[str, TokenBucket]:
+    """The intake's work for every sender and link together, one budget per kind.
+
+    Control commands, and the stack's requests (state commands, mode changes): a flood of one
+    kind never starves the other.
+    """
+    burst = max(10.0, rate_hz / 50)
+    return {kind: TokenBucket(rate_hz, burst, start_ns) for kind in ("control", "request")}
 
 
 def envelope_for(config: Config, platform: PlatformInterface) -> EnvelopeConfig:

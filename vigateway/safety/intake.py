@@ -86,6 +86,8 @@ class RejectCode(StrEnum):
     OLD_DATA = "old_data"
     OUT_OF_ORDER = "out_of_order"
     SAFETY_VIOLATION = "safety_violation"
+    BUSY = "busy"
+    """Not the intake's: the gateway's budget for all senders together was spent."""
 
 
 @dataclass(frozen=True, slots=True)
