@@ -35,7 +35,7 @@ import structlog
 
 from vigateway.bus import ManagedBus
 from vigateway.config import Config
-from vigateway.errors import BusError, ConfigError
+from vigateway.errors import BusError, ConfigError, LinkError
 from vigateway.link import protocol
 from vigateway.link.auth import Verifier, load_key
 from vigateway.link.server import LinkServer, Received
@@ -290,10 +290,17 @@ class Gateway:
             self.notify.close()
 
     async def _ros2(self, link: Ros2Link) -> None:
-        """The ROS 2 link until the gateway is done (it ends with the other tasks)."""
+        """The ROS 2 link until the gateway is done (it ends with the other tasks).
+
+        Every second it looks for another vehicle interface on the domain (said loudly).
+        """
         running = asyncio.create_task(link.run())
         try:
-            await self._done.wait()
+            while not self._done.is_set():
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._done.wait(), 1.0)
+                    break
+                link.other_gateways()
         finally:
             running.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -326,6 +333,13 @@ class Gateway:
                 "another node drives this vehicle; not starting"
             )
             raise BusError(msg)
+        others = self.ros2.other_gateways() if self.ros2 is not None else []
+        if others:
+            msg = (
+                f"another vehicle interface is on DDS domain {self.config.ros2.domain_id} "
+                f"({'; '.join(others)}): one stack would drive both; not starting"
+            )
+            raise LinkError(msg)
         self.guard.foreign_ids.clear()
         self.guard.sending = True
 

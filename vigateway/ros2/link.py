@@ -26,6 +26,11 @@ from typing import Any
 
 import msgspec
 import structlog
+from cyclonedds.builtin import (
+    BuiltinDataReader,
+    BuiltinTopicDcpsPublication,
+    BuiltinTopicDcpsSubscription,
+)
 from cyclonedds.core import DDSException, Entity, Listener
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.internal import InvalidSample
@@ -105,6 +110,10 @@ class Ros2Link:
         self._readers: list[tuple[DataReader[Any], Callable[[Any, int], None], _Pick]] = []
         self._writers: dict[str, DataWriter[Any]] = {}
         self._service_reader: DataReader[Any] | None = None
+        self._discovery: list[tuple[BuiltinDataReader, frozenset[str]]] = []
+        """Readers of DDS's own topics of endpoints, each with the topic names it looks for."""
+        self.others: dict[str, set[str]] = {}
+        """Other participants seen with what only one gateway may have (their topics)."""
 
     # --- names -----------------------------------------------------------------------------------
 
@@ -169,6 +178,16 @@ class Ros2Link:
         self._writers["reply"] = DataWriter(
             dp, Topic(dp, f"rr{service}Reply", ty.ControlModeCommandResponse), tagged
         )
+        # Only one vehicle interface writes the reports and serves the control-mode service:
+        # another participant that does is another gateway, and one stack would drive both.
+        written = frozenset(w.topic.name for w in self._writers.values())
+        self._discovery = [
+            (BuiltinDataReader(dp, BuiltinTopicDcpsPublication), written),
+            (
+                BuiltinDataReader(dp, BuiltinTopicDcpsSubscription),
+                frozenset({f"rq{service}Request"}),
+            ),
+        ]
         self.log.info(
             "ros2_listening",
             domain_id=s.domain_id,
@@ -183,10 +202,41 @@ class Ros2Link:
                 action="DDS carries no authentication: a trusted network only",
             )
 
+    def other_gateways(self) -> list[str]:
+        """Other participants with what only one gateway may have, each said once, loudly.
+
+        DDS learns of other participants' endpoints as they are discovered (within the
+        discovery's first exchanges on a quiet network); the gateway asks at start, after it
+        listened to the bus, and every second while it runs.
+        """
+        ours = self._participant.guid if self._participant is not None else None
+        found: dict[str, set[str]] = {}
+        for reader, topics in self._discovery:
+            for endpoint in reader.take(64):
+                name = getattr(endpoint, "topic_name", None)  # a gone endpoint has none
+                if name in topics and endpoint.participant_key != ours:
+                    what = f"serves {name[2:-7]}" if name.startswith("rq") else f"writes {name[2:]}"
+                    found.setdefault(str(endpoint.participant_key), set()).add(what)
+        for participant, endpoints in found.items():
+            known = self.others.setdefault(participant, set())
+            if not known:
+                self.counts["ros2_other_gateway"] += 1
+            known |= endpoints
+            self.log.error(
+                "ros2_other_gateway",
+                domain_id=self.settings.domain_id,
+                participant=participant,
+                has=sorted(endpoints),
+                action="another vehicle interface on this domain: one stack drives both",
+            )
+        return [f"participant {p} {', '.join(sorted(e))}" for p, e in sorted(self.others.items())]
+
     def close(self) -> None:
         """Leave the domain: every reader, writer and the participant deleted now."""
         self._loop = None
         entities: list[Any] = [reader for reader, _, _ in self._readers]
+        entities += [reader for reader, _ in self._discovery]
+        self._discovery.clear()
         entities += [*self._writers.values(), self._service_reader, self._participant]
         entities.append(self._domain)
         self._readers.clear()
