@@ -6,6 +6,7 @@
 bytes are not its CDR (cut short, random); ``wrong_layout``: a type with Control's name and
 another layout, with a 64 KiB string; ``flood``: valid Control as fast as it goes (about 23,000
 writes a second, unmatched, on the machine this was written on) for two seconds;
+``engage_flood``: ``Engage(false)`` the same way (a disengage of a car that is not engaged);
 ``unknown_codes``: a gear, turn-indicator and hazard-light code that Autoware does not define;
 ``emergency_pulse``: an emergency request and its end, back to back. It prints ``{"sent": N}``.
 """
@@ -97,6 +98,14 @@ def main() -> int:  # noqa: PLR0912, PLR0915 (one branch per scenario)
     elif args.scenario == "flood":
         w = writer("rt/control/command/control_cmd", CONTROL)
         sample = control(types, "universe", speed=5.0, accel=1.0)
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            w.write(sample)
+            sent += 1
+    elif args.scenario == "engage_flood":
+        w = writer("rt/vehicle/engage", f"{V}/msg/Engage")
+        stamp = types["builtin_interfaces/msg/Time"]
+        sample = types[f"{V}/msg/Engage"](stamp=stamp(sec=1, nanosec=0), engage=False)
         end = time.monotonic() + 2.0
         while time.monotonic() < end:
             w.write(sample)

@@ -14,11 +14,13 @@ import asyncio
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 pytest.importorskip("cyclonedds", reason="the ros2 extra is not installed")
 
+from vigateway.messages import Mode, ModeChangeRequest
 from vigateway.safety.supervisor import Phase, StopReason
 
 from .rig import ROOT, config, cyclone_xml, domain_id, events, gateway
@@ -107,6 +109,31 @@ async def test_a_flood_is_superseded_and_bounded(tmp_path: Path) -> None:
         assert not g.platform.engaged
         assert system.ecu is not None
         assert system.ecu.model.velocity_mps == 0.0
+
+
+async def test_a_flood_of_one_mode_request_costs_one_pass(tmp_path: Path) -> None:
+    """A request repeated that changes nothing is done before the intake: no pass, no status."""
+    domain = domain_id()
+    async with gateway(config(domain, max_rate_hz=200)) as (system, _monitor):
+        g = system.gateway
+        accept = g.intake.accept
+        modes: list[object] = []
+
+        def counted(message: object, *args: Any, **kwargs: Any) -> Any:
+            if isinstance(message, ModeChangeRequest):
+                modes.append(message.mode)
+            return accept(message, *args, **kwargs)  # type: ignore[arg-type]
+
+        g.intake.accept = counted  # type: ignore[method-assign]
+        sent = await hostile(tmp_path, domain, "engage_flood")
+        assert sent > 2000
+        passes = g.counts["ros2_samples"] - g.counts["ros2_superseded"]
+        assert passes >= 2, dict(g.counts)
+        # The first disengage went to the intake; every one after it changed nothing: no pass
+        # of the intake, no status published for it.
+        assert modes == [Mode.MANUAL], dict(g.counts)
+        assert g.counts["mode_change_repeated"] == passes - 1, dict(g.counts)
+        assert not g.platform.engaged
 
 
 async def test_an_emergency_pulse_is_never_superseded(tmp_path: Path) -> None:
