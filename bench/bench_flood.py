@@ -2,10 +2,13 @@
 
 The gateway and the simulated vehicle run in this process on a virtual bus, a stand-in stack
 sends Ackermann commands at 50 Hz; another process floods the link's UDP port from many source
-ports. Four runs of the same length: no flood (the baseline), 1-byte garbage from 4,096 source
-ports, unsigned engage requests from as many, and subscribe requests. Each run reports datagrams
-sent and seen, the largest gap between control frames on the bus (beside the baseline's), the
-senders and subscribers remembered, RSS growth, and whether the gateway ever stopped the car.
+ports. Runs of the same length: no flood (the baseline), 1-byte garbage from 4,096 source
+ports, unsigned engage requests from as many, subscribe requests, valid state commands from 64
+senders that stay (each under its own rate limit), and with the ros2 extra ``Engage(true)``
+from a DDS participant as fast as it writes. Each run reports datagrams (or samples) sent and
+seen, the largest gap between control frames on the bus and its ratio to the baseline's, the
+gateway's own TX lateness p99, the senders and subscribers remembered, RSS growth, and whether
+the gateway ever stopped the car.
 
     python bench/bench_flood.py [--seconds S] [--rate HZ]
 """
@@ -15,13 +18,17 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import dataclasses
+import importlib.util
 import multiprocessing
+import os
 import resource
 import socket
 import time
 from dataclasses import dataclass
 
 import can
+import msgspec
 
 from vigateway.config import parse_config
 from vigateway.messages import (
@@ -45,8 +52,33 @@ PAYLOADS = {
     "subscribe": b'{"type": "subscribe"}',
     "state": b'{"type": "vehicle_state_command", "gear": 1}',
 }
+DDS = "dds-engage"
+"""Engage(true) over DDS from another participant, as fast as it writes (the ros2 extra)."""
 STEADY = {"state"}
 """Floods from 64 senders that stay (each under its own rate limit), not ever-new ports."""
+
+
+def _dds_flood(domain: int, seconds: float, sent: object) -> None:
+    """In its own process: ``Engage(true)`` on the gateway's engage topic, as fast as it goes."""
+    from cyclonedds.domain import DomainParticipant  # noqa: PLC0415 (the optional extra)
+    from cyclonedds.pub import DataWriter  # noqa: PLC0415
+    from cyclonedds.topic import Topic  # noqa: PLC0415
+
+    from vigateway.ros2.link import READER_QOS, cyclone_config  # noqa: PLC0415
+    from vigateway.ros2.msgs import types_of  # noqa: PLC0415
+
+    ty = types_of("universe")
+    os.environ["CYCLONEDDS_URI"] = cyclone_config(parse_config("").ros2)  # the gateway's
+    dp = DomainParticipant(domain)
+    writer = DataWriter(dp, Topic(dp, "rt/vehicle/engage", ty.Engage), READER_QOS)
+    time.sleep(1.0)  # discovery
+    sample = ty.Engage(engage=True)
+    count = 0
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        writer.write(sample)
+        count += 1
+    sent.value = count  # type: ignore[attr-defined]
 
 
 def _flood(  # noqa: PLR0913 (the flood's parameters)
@@ -131,7 +163,12 @@ def _rss_mb() -> float:
 async def run(kind: str, seconds: float, rate_hz: float) -> Result:
     """One run: drive for ``seconds`` while the flood of ``kind`` goes on."""
     gaps = _Gaps()
-    async with local_system(CONFIG) as system:
+    config = CONFIG
+    if kind == DDS:
+        domain = 150 + os.getpid() % 50
+        ros2 = msgspec.structs.replace(config.ros2, enabled=True, domain_id=domain)
+        config = dataclasses.replace(config, ros2=ros2)
+    async with local_system(config) as system:
         g = system.gateway
         listener = can.Bus(interface="virtual", channel=system.channel)
         notifier = can.Notifier(listener, [gaps])
@@ -142,7 +179,12 @@ async def run(kind: str, seconds: float, rate_hz: float) -> Result:
         sent = multiprocessing.Value("q", 0)
         proc = None
         assert g.link.udp_address is not None
-        if PAYLOADS[kind]:
+        if kind == DDS:  # spawned: a fork of a process with DDS's threads is not safe
+            spawn = multiprocessing.get_context("spawn")
+            sent = spawn.Value("q", 0)
+            proc = spawn.Process(target=_dds_flood, args=(domain, seconds, sent))
+            proc.start()
+        elif PAYLOADS[kind]:
             proc = multiprocessing.Process(
                 target=_flood,
                 args=(g.link.udp_address[1], PAYLOADS[kind], rate_hz, seconds, sent),
@@ -167,7 +209,9 @@ async def run(kind: str, seconds: float, rate_hz: float) -> Result:
         result = Result(
             kind,
             int(sent.value),
-            counts["datagrams"] + counts["kernel_drops"],
+            g.counts["ros2_samples"]
+            if kind == DDS
+            else counts["datagrams"] + counts["kernel_drops"],
             gaps.max_gap_s * 1000,
             g.link.senders,
             g.link.subscribers,
@@ -193,7 +237,10 @@ def main() -> None:
         "  RSS +MB  stopped"
     )
     baseline = None
-    for kind in PAYLOADS:
+    kinds = list(PAYLOADS)
+    if importlib.util.find_spec("cyclonedds") is not None:
+        kinds.append(DDS)
+    for kind in kinds:
         r = asyncio.run(run(kind, args.seconds, args.rate))
         baseline = baseline or r.max_gap_ms
         ratio = r.max_gap_ms / baseline
