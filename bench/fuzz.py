@@ -77,13 +77,11 @@ def link(data: bytes) -> None:
     if QUEUE.qsize():
         item = QUEUE.get_nowait()
         assert item is not None
-        model = protocol.to_message(item.message)
-        if model is not None:
-            arrived_ns = 10**15 + TALLY["inputs"] * 20_000_000
-            result = INTAKE.accept(model, arrived_ns)
-            TALLY[f"intake_{getattr(result, 'code', 'accepted')}"] += 1
-            if isinstance(result, Accepted) and result.control is not None:
-                _check(result.control)
+        arrived_ns = 10**15 + TALLY["inputs"] * 20_000_000
+        result = INTAKE.accept(item.message, arrived_ns)
+        TALLY[f"intake_{getattr(result, 'code', 'accepted')}"] += 1
+        if isinstance(result, Accepted) and result.control is not None:
+            _check(result.control)
     c = SERVER.counts
     rejected = sum(n for k, n in c.items() if k.startswith("rejected_"))
     if c["datagrams"] != c["accepted"] + c["subscribe"] + rejected:

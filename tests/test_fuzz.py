@@ -30,6 +30,7 @@ from hypothesis import strategies as st
 
 from tests.node.harness import BASE
 from tests.node.monitor import SafetyMonitor
+from vigateway import messages as m
 from vigateway.bus import ManagedBus
 from vigateway.config import LinkSection, parse_config
 from vigateway.errors import RefusalError
@@ -107,8 +108,9 @@ def test_any_datagram_decodes_or_is_refused_with_a_code(data: bytes) -> None:
         refusal: RefusalError | None = err
     else:
         refusal = None
-        assert isinstance(message, msgspec.Struct)
-        protocol.to_message(message)  # every accepted message becomes a message-model object
+        # Every accepted datagram became a message-model value, the same on the wire again.
+        assert type(message) in protocol.KINDS
+        assert protocol.decode(protocol.encode_command(message)) == message
     if refusal is not None:
         assert refusal.code in CODES
         assert refusal.reason
@@ -239,20 +241,20 @@ def _run(steps: list[tuple[Any, ...]]) -> None:  # noqa: PLR0915 (one loop over 
                     monitor.on_message_received(frame)  # the monitor learns the vehicle's state
             elif kind == "command":
                 _, speed, accel, steer, (how, value) = step
-                msg = protocol.AckermannIn(
+                msg = m.AckermannControlCommand(
                     stamp_ns=clock.now_ns - value * MS if how == "age" else value,
-                    lateral=protocol.Lateral(steering_tire_angle=steer),
-                    longitudinal=protocol.Longitudinal(speed=speed, acceleration=accel),
+                    lateral=m.AckermannLateralCommand(steering_tire_angle=steer),
+                    longitudinal=m.LongitudinalCommand(speed=speed, acceleration=accel),
                 )
                 gateway.handle(Received(msg, ("127.0.0.1", 1), True, clock.now_ns, replies))
             elif kind == "state":
                 _, gear, blinker, headlight, wiper = step
-                msg_state = protocol.StateIn(
+                msg_state = m.VehicleStateCommand(
                     gear=gear, blinker=blinker, headlight=headlight, wiper=wiper
                 )
                 gateway.handle(Received(msg_state, ("127.0.0.1", 1), True, clock.now_ns, replies))
             elif kind == "mode":
-                mode = protocol.ModeChangeIn(mode=step[1])
+                mode = m.ModeChangeRequest(m.Mode(step[1]))
                 gateway.handle(Received(mode, ("127.0.0.1", 1), True, 0, replies))
             else:
                 clock.now_ns += step[1] * MS

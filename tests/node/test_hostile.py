@@ -244,8 +244,11 @@ async def test_no_expiry_timer_outlives_the_gateway() -> None:
     async with local_system(config) as system:
         system.client.engage()
         system.client.send(drive())
-        await asyncio.sleep(0.05)
         gateway = system.gateway
+        for _ in range(100):  # until the command was admitted (after the start-up listen)
+            if gateway._expiry is not None:
+                break
+            await asyncio.sleep(0.01)
         system.shutdown.set()
         await asyncio.wait_for(system.task, 30)
     assert gateway._expiry is not None

@@ -18,9 +18,8 @@ import pytest
 from tests.node.harness import BASE
 from vigateway.bus import ManagedBus
 from vigateway.config import parse_config
-from vigateway.link import protocol
 from vigateway.link.server import Received
-from vigateway.messages import Mode, ModeChangeRequest
+from vigateway.messages import Mode, ModeChangeRequest, VehicleStateCommand
 from vigateway.node.gateway import Gateway
 from vigateway.platforms.factory import build_platform
 from vigateway.safety.intake import RejectCode, Rejected
@@ -131,7 +130,7 @@ async def test_the_budget_refills_with_time() -> None:
     clock = _Clock()
     gateway, bus = _gateway(clock, "max_intake_hz = 100\n")
     try:
-        state = protocol.StateIn(gear=1)
+        state = VehicleStateCommand(gear=1)
         results: list[Any] = [gateway.screen(state, clock.now_ns) for _ in range(12)]
         assert results[:10] == [False] * 10  # the burst: 10 at least
         assert all(isinstance(r, Rejected) and r.code is RejectCode.BUSY for r in results[10:])
@@ -179,7 +178,7 @@ async def test_a_long_queue_lets_the_loop_run_between_its_messages() -> None:
     replies = _Replies()
     try:
         for i in range(50):
-            message = protocol.StateIn(gear=1 + i % 2)
+            message = VehicleStateCommand(gear=1 + i % 2)
             gateway.queue.put_nowait(Received(message, ("127.0.0.1", 1), True, clock(), replies))
         left_when_the_loop_ran: list[int] = []
         task = asyncio.create_task(gateway._safety())

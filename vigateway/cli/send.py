@@ -16,8 +16,6 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any, TextIO
 
-import msgspec
-
 from vigateway.cli.options import port_number, positive_number
 from vigateway.errors import ConfigError, RefusalError
 from vigateway.files import read_small_file
@@ -127,9 +125,7 @@ def load_script(path: str) -> list[dict[str, object]]:
             message = protocol.decode(line.encode())
         except RefusalError as err:
             raise ConfigError(err.reason, path=path, key=f"line {number}") from err
-        obj = msgspec.to_builtins(message)
-        assert isinstance(obj, dict)  # noqa: S101 (a struct encodes to a dict)
-        out.append(obj)
+        out.append(protocol.to_wire(message))
     if not out:
         raise ConfigError("no messages", path=path)
     return out

@@ -73,10 +73,10 @@ class GatewayClient:
         """Send one datagram (signed, if the client has a key)."""
         self._transport.sendto(self.signer(data) if self.signer is not None else data)
 
-    def send(self, command: object) -> None:
+    def send(self, command: protocol.Inbound) -> None:
         """Send a command of the message model (stamped now if it has no stamp)."""
         if getattr(command, "stamp_ns", None) == 0:
-            command = replace(command, stamp_ns=self.clock())  # type: ignore[type-var]
+            command = replace(command, stamp_ns=self.clock())  # type: ignore[arg-type]
         self.send_bytes(protocol.encode_command(command, json=self.json))
 
     def send_dict(self, obj: dict[str, object]) -> None:

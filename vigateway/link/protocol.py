@@ -13,8 +13,11 @@ msgpack; replies use the sender's encoding.
 
 from __future__ import annotations
 
+import dataclasses
 import json
-from typing import Annotated, Literal
+import typing
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
 
 import msgspec
 
@@ -27,92 +30,88 @@ Stamp = Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
 RawUnits = Annotated[int, msgspec.Meta(ge=-(2**31), le=2**31 - 1)]
 
 
+@dataclass(frozen=True, slots=True)
+class Subscribe:
+    """Receive reports and status at the sender's address (renewed by any datagram)."""
+
+
+Inbound = m.ControlCommand | m.VehicleStateCommand | m.ModeChangeRequest | Subscribe
+"""What the link decodes a datagram into: the message model's values, or a subscription."""
+
+KINDS: dict[type, str] = {
+    m.AckermannControlCommand: "ackermann_control_command",
+    m.VehicleControlCommand: "vehicle_control_command",
+    m.RawControlCommand: "raw_control_command",
+    m.HighLevelControlCommand: "high_level_control_command",
+    m.VehicleStateCommand: "vehicle_state_command",
+    m.ModeChangeRequest: "mode_change_request",
+    Subscribe: "subscribe",
+}
+"""Each message's ``type`` on the link."""
+
+
 class _In(msgspec.Struct, tag_field="type", forbid_unknown_fields=True, frozen=True, kw_only=True):
     pass
 
 
-class Lateral(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
-    """``lateral`` of an Ackermann command."""
+class _ModeChangeIn(_In, tag="mode_change_request", frozen=True, kw_only=True):
+    """The one message whose wire form is not the model's.
 
-    stamp_ns: Stamp = 0
-    steering_tire_angle: Finite = 0.0
-    steering_tire_rotation_rate: Finite = 0.0
-
-
-class Longitudinal(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
-    """``longitudinal`` of an Ackermann command."""
-
-    stamp_ns: Stamp = 0
-    speed: Finite = 0.0
-    acceleration: Finite = 0.0
-    jerk: Finite = 0.0
-
-
-class AckermannIn(_In, tag="ackermann_control_command", frozen=True):
-    """An AckermannControlCommand."""
-
-    stamp_ns: Stamp = 0
-    lateral: Lateral = msgspec.field(default_factory=Lateral)
-    longitudinal: Longitudinal = msgspec.field(default_factory=Longitudinal)
-
-
-class BasicIn(_In, tag="vehicle_control_command", frozen=True):
-    """A VehicleControlCommand."""
-
-    stamp_ns: Stamp = 0
-    long_accel_mps2: Finite = 0.0
-    velocity_mps: Finite = 0.0
-    front_wheel_angle_rad: Finite = 0.0
-    rear_wheel_angle_rad: Finite = 0.0
-
-
-class RawIn(_In, tag="raw_control_command", frozen=True):
-    """A RawControlCommand."""
-
-    stamp_ns: Stamp = 0
-    throttle: RawUnits = 0
-    brake: RawUnits = 0
-    front_steer: RawUnits = 0
-    rear_steer: RawUnits = 0
-
-
-class HighLevelIn(_In, tag="high_level_control_command", frozen=True):
-    """A HighLevelControlCommand."""
-
-    stamp_ns: Stamp = 0
-    velocity_mps: Finite = 0.0
-    curvature: Finite = 0.0
-
-
-class StateIn(_In, tag="vehicle_state_command", frozen=True):
-    """A VehicleStateCommand."""
-
-    stamp_ns: Stamp = 0
-    blinker: Code = 0
-    headlight: Code = 0
-    wiper: Code = 0
-    gear: Code = 0
-    mode: Code = 0
-    hand_brake: bool = False
-    horn: bool = False
-
-
-class ModeChangeIn(_In, tag="mode_change_request", frozen=True, kw_only=True):
-    """Engage (mode 1, AUTONOMOUS) or disengage (mode 2, MANUAL)."""
+    It has a stamp the model does not keep, and only the modes a stack may ask for (1,
+    AUTONOMOUS; 2, MANUAL).
+    """
 
     stamp_ns: Stamp = 0
     mode: Literal[1, 2]
 
 
-class SubscribeIn(_In, tag="subscribe", frozen=True):
-    """Receive reports and status at the sender's address (renewed by any datagram)."""
+def _wire_field(model: type, name: str, kind: object) -> tuple[object, object]:
+    """The wire type of one field of the model, and its default (a nested message: its own)."""
+    if isinstance(kind, type) and dataclasses.is_dataclass(kind):
+        nested = _wire(kind, tag=None)
+        return nested, msgspec.field(default_factory=nested)
+    default = next(f.default for f in dataclasses.fields(model) if f.name == name)
+    if name == "stamp_ns":
+        return Stamp, default
+    if kind is float:
+        return Finite, default
+    if kind is bool:
+        return bool, default
+    return (RawUnits if model is m.RawControlCommand else Code), int(default)  # type: ignore[arg-type]
 
 
-Inbound = AckermannIn | BasicIn | RawIn | HighLevelIn | StateIn | ModeChangeIn | SubscribeIn
+def _wire(model: type, tag: str | None) -> type[msgspec.Struct]:
+    """The link's struct of a message-model dataclass: its fields by name, checked on decode.
+
+    Floats finite and within +/-1e9, stamps 0 to 2^63 - 1, enum codes 0-255, raw units int32;
+    no field unknown to the model.
+    """
+    hints = typing.get_type_hints(model)
+    fields = [
+        (f.name, *_wire_field(model, f.name, hints[f.name])) for f in dataclasses.fields(model)
+    ]
+    options: dict[str, Any] = {"forbid_unknown_fields": True, "frozen": True, "kw_only": True}
+    if tag is None:
+        return msgspec.defstruct(model.__name__, fields, **options)
+    return msgspec.defstruct(f"{model.__name__}In", fields, bases=(_In,), tag=tag, **options)
+
+
+_SUBSCRIBE_IN = msgspec.defstruct("SubscribeIn", [], bases=(_In,), tag="subscribe", frozen=True)
+_WIRE: dict[type, type] = {
+    **{
+        _wire(model, kind): model
+        for model, kind in KINDS.items()
+        if model not in (m.ModeChangeRequest, Subscribe)
+    },
+    _ModeChangeIn: m.ModeChangeRequest,
+    _SUBSCRIBE_IN: Subscribe,
+}
+"""Each wire struct and the message-model type it decodes into."""
+_WireUnion = typing.Union[tuple(_WIRE)]  # type: ignore[valid-type]  # noqa: UP007 (built at run time)
 
 _MSGPACK_MAPS = {bytes([b]) for b in (*range(0x80, 0x90), 0xDE, 0xDF)}
-_json_decoder = msgspec.json.Decoder(Inbound)
-_msgpack_decoder = msgspec.msgpack.Decoder(Inbound)
+_json_decoder = msgspec.json.Decoder(_WireUnion)
+_msgpack_decoder = msgspec.msgpack.Decoder(_WireUnion)
 _json_encoder = msgspec.json.Encoder()
 _msgpack_encoder = msgspec.msgpack.Encoder()
 
@@ -123,15 +122,15 @@ def is_json(data: bytes) -> bool:
 
 
 def decode(data: bytes) -> Inbound:
-    """Decode and validate one inbound datagram."""
+    """Decode and validate one inbound datagram into the message model."""
     if not is_json(data) and data[:1] not in _MSGPACK_MAPS:
         raise RefusalError("malformed", "neither a JSON object nor a msgpack map")
     try:
         if is_json(data):
-            message = _json_decoder.decode(data)
+            wire = _json_decoder.decode(data)
             _no_duplicate_keys(data)
-            return message
-        return _msgpack_decoder.decode(data)
+        else:
+            wire = _msgpack_decoder.decode(data)
     except msgspec.ValidationError as err:
         text = str(err)
         code = "unknown_type" if "Invalid value" in text and "`$.type`" in text else "invalid"
@@ -142,6 +141,8 @@ def decode(data: bytes) -> Inbound:
         raise RefusalError(
             "malformed", f"not {'JSON' if is_json(data) else 'msgpack'}: {err}"
         ) from err
+    model: Inbound = msgspec.convert(wire, _WIRE[type(wire)], from_attributes=True)
+    return model
 
 
 def _unique_pairs(pairs: list[tuple[str, object]]) -> dict[str, object]:
@@ -164,69 +165,21 @@ def _no_duplicate_keys(data: bytes) -> None:
         raise RefusalError("malformed", "nested too deeply") from err
 
 
-def to_message(  # noqa: PLR0911 (one return per message type)
-    msg: Inbound,
-) -> m.ControlCommand | m.VehicleStateCommand | m.ModeChangeRequest | None:
-    """The message-model value of an inbound message (None for a subscription)."""
-    match msg:
-        case AckermannIn():
-            lat, lon = msg.lateral, msg.longitudinal
-            return m.AckermannControlCommand(
-                msg.stamp_ns,
-                m.AckermannLateralCommand(
-                    lat.stamp_ns, lat.steering_tire_angle, lat.steering_tire_rotation_rate
-                ),
-                m.LongitudinalCommand(lon.stamp_ns, lon.speed, lon.acceleration, lon.jerk),
-            )
-        case BasicIn():
-            return m.VehicleControlCommand(
-                msg.stamp_ns,
-                msg.long_accel_mps2,
-                msg.velocity_mps,
-                msg.front_wheel_angle_rad,
-                msg.rear_wheel_angle_rad,
-            )
-        case RawIn():
-            return m.RawControlCommand(
-                msg.stamp_ns, msg.throttle, msg.brake, msg.front_steer, msg.rear_steer
-            )
-        case HighLevelIn():
-            return m.HighLevelControlCommand(msg.stamp_ns, msg.velocity_mps, msg.curvature)
-        case StateIn():
-            return m.VehicleStateCommand(
-                msg.stamp_ns,
-                msg.blinker,
-                msg.headlight,
-                msg.wiper,
-                msg.gear,
-                msg.mode,
-                msg.hand_brake,
-                msg.horn,
-            )
-        case ModeChangeIn():
-            return m.ModeChangeRequest(m.Mode(msg.mode))
-        case _:
-            return None
-
-
 def encode(obj: dict[str, object], *, json: bool = True) -> bytes:
     """Encode one outbound message (a dict with its ``type``)."""
     return _json_encoder.encode(obj) if json else _msgpack_encoder.encode(obj)
 
 
-def encode_command(message: object, *, json: bool = True) -> bytes:
-    """Encode a message-model command (or a mode change) for the link, with its ``type``."""
-    kinds = {
-        m.AckermannControlCommand: "ackermann_control_command",
-        m.VehicleControlCommand: "vehicle_control_command",
-        m.RawControlCommand: "raw_control_command",
-        m.HighLevelControlCommand: "high_level_control_command",
-        m.VehicleStateCommand: "vehicle_state_command",
-    }
-    kind = kinds[type(message)]
+def encode_command(message: Inbound, *, json: bool = True) -> bytes:
+    """Encode a message-model command, mode change or subscription for the link."""
+    return encode(to_wire(message), json=json)
+
+
+def to_wire(message: Inbound) -> dict[str, object]:
+    """A message as the link carries it: its ``type`` and its fields by name."""
     body = msgspec.to_builtins(message)
     assert isinstance(body, dict)  # noqa: S101 (a dataclass encodes to a dict)
-    return encode({"type": kind, **body}, json=json)
+    return {"type": KINDS[type(message)], **body}
 
 
 def decode_outbound(data: bytes) -> dict[str, object]:

@@ -46,7 +46,7 @@ from vigateway.config import LinkSection
 from vigateway.errors import LinkError, RefusalError
 from vigateway.link import protocol
 from vigateway.link.auth import HEADER_BYTES, Verifier, is_signed
-from vigateway.safety.intake import Rejected
+from vigateway.safety.intake import Message, Rejected
 from vigateway.safety.rate import TokenBucket
 
 Address = Any  # (host, port) for UDP, a path for a Unix socket
@@ -72,7 +72,7 @@ class Transport(Protocol):
 class Received:
     """One accepted message, with where it came from and when (monotonic ns)."""
 
-    message: protocol.Inbound
+    message: Message
     addr: Address
     json: bool
     arrived_ns: int
@@ -106,7 +106,7 @@ class LinkServer:
     """Set: only signed datagrams are accepted (see :mod:`vigateway.link.auth`)."""
     clock: Callable[[], int] = time.monotonic_ns
     """The monotonic clock arrivals are stamped with (the gateway's)."""
-    screen: Callable[[protocol.Inbound, int], Rejected | bool] = lambda _message, _now_ns: False
+    screen: Callable[[Message, int], Rejected | bool] = lambda _message, _now_ns: False
     """The gateway's word before a message is queued: True, done already (nothing to act on);
     a refusal (its budget for all senders is spent); False, queue it."""
 
@@ -186,7 +186,7 @@ class LinkServer:
             return self.reject(addr, transport, json, "too_many_senders", "the link is full")
         sender.json = json
         sender.transport = transport
-        if isinstance(message, protocol.SubscribeIn):
+        if isinstance(message, protocol.Subscribe):
             return self._subscribe(addr, sender, now_ns)
         return self._queue(Received(message, addr, json, now_ns, transport))
 

@@ -454,35 +454,29 @@ class Gateway:
 
     def handle(self, item: Received) -> None:
         """Act on one message from the link (screened by it): the intake admits it, or why not."""
-        result = self._intake_pass(_model(item.message), item.arrived_ns)
+        assert not isinstance(item.message, protocol.Subscribe)  # noqa: S101 (the link's own)
+        result = self._intake_pass(item.message, item.arrived_ns)
         if result is not None:
             self.reject(item, str(result.code), result.reason)
 
-    def screen(self, message: protocol.Inbound, now_ns: int) -> Rejected | bool:
-        """The link asks before it queues a message: see :meth:`_screen`."""
-        mode = Mode(message.mode) if isinstance(message, protocol.ModeChangeIn) else None
-        request = isinstance(message, (protocol.ModeChangeIn, protocol.StateIn))
-        return self._screen(mode, request=request, now_ns=now_ns)
-
     def admit(self, message: Message, arrived_ns: int) -> Rejected | None:
         """Pass one command of any link through the intake and act on it; why not, if refused."""
-        mode = message.mode if isinstance(message, ModeChangeRequest) else None
-        request = isinstance(message, (ModeChangeRequest, VehicleStateCommand))
-        screened = self._screen(mode, request=request, now_ns=arrived_ns)
+        screened = self.screen(message, arrived_ns)
         if screened is False:
             return self._intake_pass(message, arrived_ns)
         return None if screened is True else screened
 
-    def _screen(self, mode: Mode | None, *, request: bool, now_ns: int) -> Rejected | bool:
+    def screen(self, message: Message, now_ns: int) -> Rejected | bool:
         """Before the intake: True when done already, a refusal, or False: to the intake.
 
         A mode request that changes nothing is done at no cost; the rest come within the
         intake's budget (``node.max_intake_hz``, every sender and link together, control
         commands and requests each their own), else they are refused ``busy``.
         """
-        if mode is not None and self._unchanged(mode):
+        if isinstance(message, ModeChangeRequest) and self._unchanged(message.mode):
             self.counts["mode_change_repeated"] += 1
             return True
+        request = isinstance(message, (ModeChangeRequest, VehicleStateCommand))
         kind = "request" if request else "control"
         if self._budgets[kind].take(now_ns):
             return False
@@ -774,13 +768,6 @@ def envelope_for(config: Config, platform: PlatformInterface) -> EnvelopeConfig:
         where = str(config.path) if config.path else None
         msg = str(err).removeprefix("EnvelopeConfig.")
         raise ConfigError(msg, path=where, key="platform.wheelbase_m") from err
-
-
-def _model(message: protocol.Inbound) -> Message:
-    """The intake's value of a link message."""
-    model = protocol.to_message(message)
-    assert model is not None  # noqa: S101 (the link queues commands and mode changes only)
-    return model
 
 
 def _motion(control: ControlCommand, velocity_mps: float) -> Motion:
