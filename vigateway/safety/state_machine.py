@@ -35,9 +35,9 @@ the most recent call are read with :meth:`SafetyStateMachine.reports` (the kinds
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, is_dataclass, replace
 from enum import IntEnum, StrEnum
-from typing import Generic, Literal, TypeVar, assert_never
+from typing import Any, Generic, Literal, TypeVar, assert_never, get_type_hints
 
 from vigateway.messages import (
     NS_PER_MS,
@@ -60,6 +60,16 @@ from vigateway.messages import (
 from vigateway.safety.filters import HighFrequencyDetector, finite_float
 from vigateway.safety.limits import Limits, StateMachineConfig
 
+M = TypeVar(
+    "M",
+    VehicleControlCommand,
+    AckermannControlCommand,
+    AckermannLateralCommand,
+    LongitudinalCommand,
+    RawControlCommand,
+    HighLevelControlCommand,
+)
+"""A command, or a message nested in one, whose fields the clamp table names."""
 C = TypeVar(
     "C",
     VehicleControlCommand,
@@ -192,6 +202,40 @@ _REPORT_VALUES: dict[str, frozenset[int]] = {
 }
 _FLAGS = ("hand_brake", "horn")
 _FORWARD = frozenset({Gear.DRIVE, Gear.LOW})
+
+
+class _Field(StrEnum):
+    """What :meth:`SafetyStateMachine._clamped` does with one field."""
+
+    COPY = "copy"
+    CLAMP = "clamp"
+    NESTED = "nested"
+
+
+def _plan(kind: type) -> tuple[tuple[str, _Field], ...]:
+    """Each field of a command kind, in its order, with what the clamp table says of it."""
+    hints = get_type_hints(kind)
+
+    def what(name: str) -> _Field:
+        if name in _FIELDS:
+            return _Field.CLAMP
+        return _Field.NESTED if is_dataclass(hints[name]) else _Field.COPY
+
+    return tuple((f.name, what(f.name)) for f in fields(kind))
+
+
+_PLANS = {
+    kind: _plan(kind)
+    for kind in (
+        VehicleControlCommand,
+        AckermannControlCommand,
+        AckermannLateralCommand,
+        LongitudinalCommand,
+        RawControlCommand,
+        HighLevelControlCommand,
+    )
+}
+"""What :meth:`SafetyStateMachine._clamped` does with each field, per kind: worked out once."""
 
 
 def _as_enum(value: object, enum: type[IntEnum]) -> IntEnum | None:
@@ -364,82 +408,61 @@ class SafetyStateMachine:
             self._held[name] = result
         return result
 
+    def _clamped(self, message: M) -> M:
+        """``message`` with every field of the clamp table clamped, nested messages included.
+
+        Fields in their order (the findings and the held values follow it); raw commands in
+        whole platform units.
+        """
+        kind = type(message)
+        clamp = self._clamp_raw if kind is RawControlCommand else self._clamp
+        values: dict[str, Any] = {}
+        for name, what in _PLANS[kind]:
+            value = getattr(message, name)
+            if what is _Field.CLAMP:
+                value = clamp(name, value)
+            elif what is _Field.NESTED:
+                value = self._clamped(value)
+            values[name] = value
+        return kind(**values)
+
+    def _geared(self, message: M, name: str) -> M:
+        """``message`` with its target speed ``name`` following the gear (itself, if it does)."""
+        speed = getattr(message, name)
+        geared: dict[str, Any] = {name: self._with_gear(name, speed)}
+        return message if geared[name] == speed else replace(message, **geared)
+
     def _safe_control(self, control: C) -> tuple[C, float | None]:
         """Return the clamped command and the acceleration that drives the automatic shift."""
-        stamp = control.stamp_ns
-        match control:
+        safe = self._clamped(control)
+        match safe:
             case VehicleControlCommand():
-                vcc = VehicleControlCommand(
-                    stamp_ns=stamp,
-                    long_accel_mps2=self._clamp("long_accel_mps2", control.long_accel_mps2),
-                    velocity_mps=self._with_gear(
-                        "velocity_mps", self._clamp("velocity_mps", control.velocity_mps)
-                    ),
-                    front_wheel_angle_rad=self._clamp(
-                        "front_wheel_angle_rad", control.front_wheel_angle_rad
-                    ),
-                    rear_wheel_angle_rad=self._clamp(
-                        "rear_wheel_angle_rad", control.rear_wheel_angle_rad
-                    ),
+                self._check_command_frequency(
+                    safe.stamp_ns, safe.long_accel_mps2, safe.front_wheel_angle_rad
                 )
-                self._check_command_frequency(stamp, vcc.long_accel_mps2, vcc.front_wheel_angle_rad)
-                return vcc, vcc.long_accel_mps2
+                return self._geared(safe, "velocity_mps"), safe.long_accel_mps2
             case AckermannControlCommand():
-                lat, lon = control.lateral, control.longitudinal
-                ack = AckermannControlCommand(
-                    stamp_ns=stamp,
-                    lateral=AckermannLateralCommand(
-                        stamp_ns=lat.stamp_ns,
-                        steering_tire_angle=self._clamp(
-                            "steering_tire_angle", lat.steering_tire_angle
-                        ),
-                        steering_tire_rotation_rate=self._clamp(
-                            "steering_tire_rotation_rate", lat.steering_tire_rotation_rate
-                        ),
-                    ),
-                    longitudinal=LongitudinalCommand(
-                        stamp_ns=lon.stamp_ns,
-                        speed=self._clamp("speed", lon.speed),
-                        acceleration=self._clamp("acceleration", lon.acceleration),
-                        jerk=self._clamp("jerk", lon.jerk),
-                    ),
+                lon = safe.longitudinal
+                accel, speed = lon.acceleration, lon.speed
+                self._check_command_frequency(
+                    safe.stamp_ns, accel, safe.lateral.steering_tire_angle
                 )
-                accel, speed = ack.longitudinal.acceleration, ack.longitudinal.speed
-                self._check_command_frequency(stamp, accel, ack.lateral.steering_tire_angle)
                 # Direction comes from the target speed: a deceleration towards standstill
                 # (speed 0) never selects a gear.
                 shift = accel if accel * speed > 0 else 0.0
-                ack = replace(
-                    ack,
-                    longitudinal=replace(ack.longitudinal, speed=self._with_gear("speed", speed)),
-                )
-                return ack, shift
+                geared = self._geared(lon, "speed")
+                return (safe if geared is lon else replace(safe, longitudinal=geared)), shift
             case RawControlCommand():
-                raw = RawControlCommand(
-                    stamp_ns=stamp,
-                    throttle=self._clamp_raw("throttle", control.throttle),
-                    brake=self._clamp_raw("brake", control.brake),
-                    front_steer=self._clamp_raw("front_steer", control.front_steer),
-                    rear_steer=self._clamp_raw("rear_steer", control.rear_steer),
-                )
-                return raw, None
+                return safe, None
             case HighLevelControlCommand():
-                high = HighLevelControlCommand(
-                    stamp_ns=stamp,
-                    velocity_mps=self._clamp("velocity_mps", control.velocity_mps),
-                    curvature=self._clamp("curvature", control.curvature),
-                )
                 # The acceleration that reaches the target speed in one step, as for Ackermann.
                 accel, _ = self._config.accel_limits.clamp(
-                    (high.velocity_mps - self._odometry.velocity_mps) / self._config.time_step_s
+                    (safe.velocity_mps - self._odometry.velocity_mps) / self._config.time_step_s
                 )
-                shift = accel if accel * high.velocity_mps > 0 else 0.0
-                high = replace(
-                    high, velocity_mps=self._with_gear("velocity_mps", high.velocity_mps)
-                )
-                return high, shift
+                shift = accel if accel * safe.velocity_mps > 0 else 0.0
+                return self._geared(safe, "velocity_mps"), shift
             case _:  # pragma: no cover - the type checker proves this unreachable
-                assert_never(control)
+                assert_never(safe)
 
     def _with_gear(self, name: str, speed: float) -> float:
         """A target speed whose sign disagrees with the reported gear becomes 0."""
