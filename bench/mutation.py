@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -91,6 +92,9 @@ def main() -> int:
     parser.add_argument("--gate", type=Path, help="fail on a survivor this file does not list")
     args = parser.parse_args()
     mutmut = Path(sys.executable).parent / "mutmut"
+    # A run from scratch: mutmut keeps which tests cover which function from its last run,
+    # and a function added since would count as covered by none.
+    shutil.rmtree(ROOT / "mutants", ignore_errors=True)
     subprocess.run(  # noqa: S603 (ours)
         [str(mutmut), "run"], cwd=ROOT, check=False, stdout=subprocess.DEVNULL
     )

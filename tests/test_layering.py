@@ -50,6 +50,31 @@ def test_safety_core_is_pure(path: Path) -> None:
             assert any(name == a or name.startswith(a + ".") for a in ALLOWED_VIGATEWAY), name
 
 
+def _runtime_imports(path: Path) -> set[str]:
+    """What a module imports when it runs (not what it names for the type checker only)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            node.body = []
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_the_node_core_is_pure() -> None:
+    """The node's decisions: no event loop, sockets, bus, clock or thread of their own."""
+    imported = _runtime_imports(SAFETY.parent / "node" / "core.py")
+    tops = {name.split(".")[0] for name in imported}
+    assert not tops & (FORBIDDEN - {"logging", "structlog"}), tops
+    ours = {name for name in imported if name.startswith("vigateway.")}
+    allowed = ("vigateway.messages", "vigateway.safety", "vigateway.config", "vigateway.errors")
+    assert all(name.startswith(allowed) or name == "vigateway.platforms.interface" for name in ours)
+
+
 def test_safety_core_imports_no_io_at_runtime() -> None:
     code = (
         "import sys, vigateway.safety, vigateway.messages;"

@@ -166,13 +166,13 @@ async def test_each_bad_datagram_gets_its_error_and_changes_nothing(
 ) -> None:
     async with running() as rig:
         await rig.engage_and_drive(0.5)
-        before = rig.gateway.control
+        before = rig.gateway.intake.control
         rig.client.drain()
         rig.client.send_bytes(datagram)
         error = await rig.client.wait_for("error")
         assert error["code"] == code
         assert error["reason"]
-        assert rig.gateway.control == before
+        assert rig.gateway.intake.control == before
         assert rig.gateway.link.counts[f"rejected_{code}"] == 1
 
 
@@ -242,7 +242,7 @@ async def test_unknown_state_values_reach_the_safety_core_as_bad_state() -> None
         rig.client.send_dict({"type": "vehicle_state_command", "blinker": 9})
         report = await rig.client.wait_for("safety_report", lambda m: m["report"] == "bad_state")
         assert report["field"] == "blinker"
-        assert rig.gateway.state.blinker == Blinker.NO_COMMAND
+        assert rig.gateway.intake.state.blinker == Blinker.NO_COMMAND
 
 
 async def test_the_unix_socket_link(tmp_path: Path) -> None:
@@ -302,7 +302,7 @@ async def test_raise_mode_rejects_and_keeps_the_last_safe_command() -> None:
         error = await rig.client.wait_for("error", lambda m: m["code"] == "safety_violation")
         assert "clamp_past_threshold" in error["reason"]
         assert rig.gateway.counts["violations"] == 1
-        control = rig.gateway.control
+        control = rig.gateway.intake.control
         assert isinstance(control, AckermannControlCommand)
         assert control.longitudinal.acceleration == 1.5  # the last safe command is kept
 

@@ -225,7 +225,7 @@ async def test_a_gateway_refuses_to_start_beside_another_sender_of_its_ids() -> 
                 with pytest.raises(BusError, match="already on the bus"):
                     await system.task
                 second = system.gateway
-                assert not second._tx_started
+                assert not second.core.tx_started
                 assert second.counts["tx_ok"] == 0
         # It says it does not start; it stops nothing (it never drove anything).
         said = [e for e in logs if e["event"] == "foreign_sender"]

@@ -131,12 +131,12 @@ async def test_the_budget_refills_with_time() -> None:
     gateway, bus = _gateway(clock, "max_intake_hz = 100\n")
     try:
         state = VehicleStateCommand(gear=1)
-        results: list[Any] = [gateway.screen(state, clock.now_ns) for _ in range(12)]
+        results: list[Any] = [gateway.core.screen(state, clock.now_ns) for _ in range(12)]
         assert results[:10] == [False] * 10  # the burst: 10 at least
         assert all(isinstance(r, Rejected) and r.code is RejectCode.BUSY for r in results[10:])
         clock.now_ns += 10 * MS  # one more at 100 a second
-        assert gateway.screen(state, clock.now_ns) is False
-        assert isinstance(gateway.screen(state, clock.now_ns), Rejected)
+        assert gateway.core.screen(state, clock.now_ns) is False
+        assert isinstance(gateway.core.screen(state, clock.now_ns), Rejected)
     finally:
         bus.shutdown()
 

@@ -64,7 +64,7 @@ async def test_watchdog_pings_stop_while_the_tx_cycle_is_stuck(tmp_path: Path) -
         async with running(wrap_send=gate.wrap) as rig:
             notify = SdNotify({"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "40000"})
             assert notify.watchdog_interval_s == 0.02
-            rig.gateway.notify = notify
+            rig.gateway.watchdog.notify = notify
             await rig.until(lambda: got.count("WATCHDOG=1") >= 5)
             gate.stuck.set()
             # The next send hangs the loop; a thread lets it go after a while.
@@ -108,7 +108,7 @@ async def test_watchdog_pings_stop_when_only_the_tx_task_hangs(
 
         async with running() as rig:
             g = rig.gateway
-            g.notify = SdNotify({"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "40000"})
+            g.watchdog.notify = SdNotify({"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "40000"})
             await rig.until(lambda: pings() >= 3)
             hang = asyncio.Event()
 

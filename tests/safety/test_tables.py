@@ -690,3 +690,51 @@ def test_non_finite_odometry_keeps_last_finite_values(sm: SafetyStateMachine) ->
     )
     assert sm.odometry == VehicleOdometry(stamp_ns=2, velocity_mps=4.0, front_wheel_angle_rad=0.0)
     assert [f.field for f in sm.findings()] == ["velocity_mps", "rear_wheel_angle_rad"]
+
+
+def test_the_clamp_plan_of_each_kind() -> None:
+    """What the state machine does with each field of each command kind, stated as literals.
+
+    The plan is worked out once from the field table and the message model, at import; this
+    holds it to what it must be (a field left out would go out unclamped).
+    """
+    from vigateway.safety.state_machine import _PLANS  # noqa: PLC0415 (the private table)
+
+    def plan(kind: type) -> list[tuple[str, str]]:
+        return [(name, str(what)) for name, what in _PLANS[kind]]
+
+    assert plan(VehicleControlCommand) == [
+        ("stamp_ns", "copy"),
+        ("long_accel_mps2", "clamp"),
+        ("velocity_mps", "clamp"),
+        ("front_wheel_angle_rad", "clamp"),
+        ("rear_wheel_angle_rad", "clamp"),
+    ]
+    assert plan(AckermannControlCommand) == [
+        ("stamp_ns", "copy"),
+        ("lateral", "nested"),
+        ("longitudinal", "nested"),
+    ]
+    assert plan(AckermannLateralCommand) == [
+        ("stamp_ns", "copy"),
+        ("steering_tire_angle", "clamp"),
+        ("steering_tire_rotation_rate", "clamp"),
+    ]
+    assert plan(LongitudinalCommand) == [
+        ("stamp_ns", "copy"),
+        ("speed", "clamp"),
+        ("acceleration", "clamp"),
+        ("jerk", "clamp"),
+    ]
+    assert plan(RawControlCommand) == [
+        ("stamp_ns", "copy"),
+        ("throttle", "clamp"),
+        ("brake", "clamp"),
+        ("front_steer", "clamp"),
+        ("rear_steer", "clamp"),
+    ]
+    assert plan(HighLevelControlCommand) == [
+        ("stamp_ns", "copy"),
+        ("velocity_mps", "clamp"),
+        ("curvature", "clamp"),
+    ]

@@ -8,7 +8,7 @@ import sys
 from typing import TextIO
 
 from vigateway.config import Config, load_config
-from vigateway.node.gateway import envelope_for
+from vigateway.node.core import envelope_config
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.platforms.interface import PlatformInterface
@@ -102,7 +102,7 @@ def _table(schedule: Schedule) -> str:
 
 def _envelope(config: Config, platform: PlatformInterface, out: TextIO) -> None:
     """The dynamics envelope in force: each limit (value@speed in m/s) and where it comes from."""
-    envelope = envelope_for(config, platform)
+    envelope = envelope_config(config, platform)
     out.write(f"envelope (value@speed m/s; wheelbase {envelope.wheelbase_m:g} m):\n")
     for name in (
         "lat_acc_mps2",

@@ -179,7 +179,7 @@ async def _steer_at_once(run: _Run) -> None:
     clamp = limits.front_wheel_limits.max
     run.stage(f"stack steers 0.6 rad at once: the safety state machine clamps it to {clamp:g} rad,")
     await run.wait(1.5)
-    envelope = gw.envelope.config
+    envelope = gw.core.envelope.config
     v = model.velocity_mps
     lat = envelope.lat_acc_mps2.at(v)
     allowed = min(envelope.steer_rad.at(v), math.atan(lat * envelope.wheelbase_m / v**2))

@@ -103,6 +103,10 @@ class Reporter:
                     }
                 )
 
+    def latency(self, ns: int) -> None:
+        """A command's arrival to its first frame sent."""
+        self.latencies_ns.append(ns)
+
     def findings(self, findings: tuple[Finding, ...]) -> None:
         """Publish the safety state machine's findings (and count them)."""
         for f in findings:

@@ -212,6 +212,9 @@ class _Field(StrEnum):
     NESTED = "nested"
 
 
+# Run once, at import: no test can reach a mutant of it (mutmut switches mutants at call
+# time), so tests/safety/test_tables.py states each kind's plan as literals instead.
+# pragma: no mutate start
 def _plan(kind: type) -> tuple[tuple[str, _Field], ...]:
     """Each field of a command kind, in its order, with what the clamp table says of it."""
     hints = get_type_hints(kind)
@@ -222,6 +225,9 @@ def _plan(kind: type) -> tuple[tuple[str, _Field], ...]:
         return _Field.NESTED if is_dataclass(hints[name]) else _Field.COPY
 
     return tuple((f.name, what(f.name)) for f in fields(kind))
+
+
+# pragma: no mutate end
 
 
 _PLANS = {
