@@ -38,7 +38,7 @@ from vigateway.messages import (
     LongitudinalCommand,
     VehicleStateCommand,
 )
-from vigateway.node.local import local_system
+from vigateway.node.in_process import local_system
 from vigateway.safety.supervisor import Phase
 
 CONFIG = parse_config(

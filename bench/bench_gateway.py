@@ -41,9 +41,9 @@ from vigateway.messages import (
     LongitudinalCommand,
     VehicleStateCommand,
 )
+from vigateway.node.assembly import System, open_system
 from vigateway.node.gateway import Gateway
-from vigateway.node.local import local_system
-from vigateway.node.system import System, open_system
+from vigateway.node.in_process import local_system
 from vigateway.platforms.interface import FrameSender
 from vigateway.safety.supervisor import Phase
 

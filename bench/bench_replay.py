@@ -31,7 +31,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vigateway.replay.candump import read_candump
-from vigateway.replay.decode import decode_logs
+from vigateway.replay.decode_run import decode_logs
 from vigateway.replay.player import frames_of, play
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -253,7 +253,7 @@ def whole_processes(tmp: Path, frames: int, runs: int = 3) -> None:
         "python start, imports of vigateway replay (floor)": [
             py,
             "-c",
-            "import vigateway.replay.decode, vigateway.replay.output, cantools, can",
+            "import vigateway.replay.decode_run, vigateway.replay.output, cantools, can",
         ],
     }
     best = {name: min(_wall(c, tmp) for _ in range(runs)) for name, c in commands.items()}

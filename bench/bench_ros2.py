@@ -30,7 +30,7 @@ from bench_gateway import CONFIG, Arrivals, _latency, pct, row
 
 from vigateway.bus import BusSettings
 from vigateway.config import parse_config
-from vigateway.node.system import open_system
+from vigateway.node.assembly import open_system
 
 ROOT = Path(__file__).resolve().parents[1]
 XML = (

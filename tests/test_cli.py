@@ -20,7 +20,7 @@ from vigateway.cli import build_parser, main
 from vigateway.cli.options import bus_settings
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
-from vigateway.node.system import config_bus
+from vigateway.node.assembly import config_bus
 
 
 def test_demo_shows_every_behaviour(capsys: pytest.CaptureFixture[str]) -> None:

@@ -16,8 +16,8 @@ import pytest
 from vigateway.cli import main
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
-from vigateway.files import read_small_file
 from vigateway.link.auth import load_key
+from vigateway.small_files import read_small_file
 
 
 @pytest.fixture

@@ -108,8 +108,8 @@ LAYERS: dict[str, int] = {
     "messages": 3,
     # leaves every layer may use: typed TOML files, safe file reading, python-can's edge,
     # logging set-up, the error tree
-    "typed_files": 2,
-    "files": 1,
+    "settings_files": 2,
+    "small_files": 1,
     "bus": 1,
     "log": 1,
     "errors": 0,

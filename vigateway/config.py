@@ -22,9 +22,8 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from vigateway import typed_files
+from vigateway import settings_files
 from vigateway.errors import ConfigError
-from vigateway.files import read_small_file
 from vigateway.messages import ControlKind, ViFeature
 from vigateway.safety import (
     PROBLEMATIC_REPORTS,
@@ -33,6 +32,7 @@ from vigateway.safety import (
     StateMachineReport,
 )
 from vigateway.safety.envelope import EnvelopeConfig, Schedule
+from vigateway.small_files import read_small_file
 
 _Positive = Annotated[float, msgspec.Meta(gt=0)]
 
@@ -406,7 +406,7 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
 
     ``path`` names it in errors; ``base`` is the folder its relative file names start from.
     """
-    raw = typed_files.decode(text, _File, path)
+    raw = settings_files.decode(text, _File, path)
     platform = PlatformSettings(
         raw.platform.name,
         _resolve(base, raw.platform.mapping),

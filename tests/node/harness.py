@@ -34,7 +34,7 @@ from vigateway.messages import (
     VehicleStateCommand,
 )
 from vigateway.node.gateway import Gateway
-from vigateway.node.local import local_system
+from vigateway.node.in_process import local_system
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.interface import FrameSender
 from vigateway.sim.ecu import SimEcu

@@ -17,9 +17,9 @@ import pytest
 from vigateway.bus import BusSettings
 from vigateway.config import Config, parse_config
 from vigateway.errors import BusError, LinkError
+from vigateway.node.assembly import open_system
 from vigateway.node.gateway import Gateway
-from vigateway.node.local import local_system
-from vigateway.node.system import open_system
+from vigateway.node.in_process import local_system
 from vigateway.safety.supervisor import Phase, StopReason
 
 from .harness import BASE, Rig, captured_logs, drive, loop_ns, running

@@ -8,8 +8,8 @@ from typing import Any
 import can
 import cantools
 
-from vigateway.replay.decoder import Decoder
-from vigateway.replay.frames import batch_of
+from vigateway.replay.columns import batch_of
+from vigateway.replay.compiled import Decoder
 
 
 def expected(db: cantools.database.can.Database, frame: can.Message) -> dict[str, Any] | None:

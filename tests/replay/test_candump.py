@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vigateway.replay.candump import _parse_line, parse_chunk, read_candump
-from vigateway.replay.frames import RX, TX, BadLine
+from vigateway.replay.columns import RX, TX, BadLine
 
 LINES = [
     "(1733000000.000100) can0 123#DEADBEEF",  # classic

@@ -14,8 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vigateway.replay.candump import read_candump
-from vigateway.replay.decoder import Decoder
-from vigateway.replay.frames import batch_of
+from vigateway.replay.columns import batch_of
+from vigateway.replay.compiled import Decoder
 
 from .exact import compare
 

@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 from vigateway.cli import main
 from vigateway.replay import decode_log
 from vigateway.replay.candump import LogError, read_candump
+from vigateway.replay.columns import BadLine
 from vigateway.replay.fleet import _Joined, cut_logs, decode_fleet, expand_logs, tasks_of
-from vigateway.replay.frames import BadLine
 
 from .logs import vehicle_log
 

@@ -23,7 +23,7 @@ from tests.platforms.rig import ROOT
 from vigateway.cli import main
 from vigateway.replay import output
 from vigateway.replay.candump import read_candump
-from vigateway.replay.decode import decode_logs
+from vigateway.replay.decode_run import decode_logs
 from vigateway.replay.output import OutputError
 
 from .logs import vehicle_log

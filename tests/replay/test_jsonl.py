@@ -15,8 +15,8 @@ import msgspec
 import pytest
 
 from vigateway.replay.candump import read_candump
-from vigateway.replay.decoder import Decoded, Decoder
-from vigateway.replay.frames import FrameBatch, batch_of
+from vigateway.replay.columns import FrameBatch, batch_of
+from vigateway.replay.compiled import Decoded, Decoder
 from vigateway.replay.output import JsonlWriter, _json_values
 
 from .logs import REALDATA, vehicle_log

@@ -27,7 +27,7 @@ from tests.node.harness import BASE
 from tests.node.monitor import SafetyMonitor
 from vigateway.bus import BusSettings
 from vigateway.config import Config, parse_config
-from vigateway.node.system import System, open_system
+from vigateway.node.assembly import System, open_system
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "vigateway_dbw.dbc"

@@ -15,7 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from vigateway import __version__
-from vigateway.cli.ending import interrupted
+from vigateway.cli.interrupt import interrupted
 from vigateway.errors import VigatewayError
 
 SUBCOMMANDS = ("run", "demo", "send", "monitor", "check", "sim", "explain", "replay")

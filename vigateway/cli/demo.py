@@ -26,10 +26,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, TextIO
 
 from vigateway import log
-from vigateway.cli.ending import after_stop
+from vigateway.cli.interrupt import after_stop
 from vigateway.config import Config, load_config, parse_config
 from vigateway.errors import ConfigError
-from vigateway.files import check_output_path
 from vigateway.messages import (
     AckermannControlCommand,
     AckermannLateralCommand,
@@ -39,9 +38,10 @@ from vigateway.messages import (
     VehicleStateCommand,
     Wiper,
 )
-from vigateway.node.local import LocalSystem, local_system
+from vigateway.node.in_process import LocalSystem, local_system
 from vigateway.node.record import Recorder
 from vigateway.safety.supervisor import Phase
+from vigateway.small_files import check_output_path
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -11,14 +11,14 @@ import msgspec
 
 from vigateway import log
 from vigateway.bus import BusSettings
-from vigateway.cli.ending import after_stop, stop_on_signals
+from vigateway.cli.interrupt import after_stop, stop_on_signals
 from vigateway.cli.options import add_bus_arguments, bus_settings, port_number
 from vigateway.config import Config, load_config
-from vigateway.files import check_output_path
+from vigateway.node.assembly import config_bus, open_system
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
-from vigateway.node.system import config_bus, open_system
+from vigateway.small_files import check_output_path
 
 
 def add_subparser(

@@ -18,11 +18,11 @@ from typing import Any, TextIO
 
 from vigateway.cli.options import port_number, positive_number
 from vigateway.errors import ConfigError, RefusalError
-from vigateway.files import read_small_file
 from vigateway.link import protocol
 from vigateway.link.auth import load_key
 from vigateway.link.client import GatewayClient
 from vigateway.messages import Blinker, Gear, Headlight, Wiper
+from vigateway.small_files import read_small_file
 
 _CONTROL_TAGS = {
     "ackermann_control_command",

@@ -16,12 +16,12 @@ import sys
 import can
 
 from vigateway.bus import open_bus
-from vigateway.cli.ending import after_stop, stop_on_signals
+from vigateway.cli.interrupt import after_stop, stop_on_signals
 from vigateway.cli.options import DURATION, add_bus_arguments, bus_settings
 from vigateway.config import load_config
 from vigateway.errors import ConfigError
 from vigateway.messages import NS_PER_MS
-from vigateway.node.system import config_bus
+from vigateway.node.assembly import config_bus
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform, no_bus
 from vigateway.sim.ecu import ENABLE_TIMEOUT_NS, Faults, SimEcu, serve

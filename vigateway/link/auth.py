@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from vigateway.errors import ConfigError, RefusalError
-from vigateway.files import read_small_file
+from vigateway.small_files import read_small_file
 
 MAGIC = b"VGA1"
 _HEADER = struct.Struct(">4sQQ32s")

@@ -23,7 +23,6 @@ from typing import ClassVar, Self, assert_never
 import can
 
 from vigateway.errors import BusError, ConfigError
-from vigateway.files import package_file
 from vigateway.messages import (
     NS_PER_MS,
     AckermannControlCommand,
@@ -60,6 +59,7 @@ from vigateway.platforms.mapping import (
 )
 from vigateway.safety import DbwState, DbwStateMachine
 from vigateway.safety.intake import curvature_for_tire_angle, tire_angle_for_curvature
+from vigateway.small_files import package_file
 
 _FEATURE_FIELDS = {
     "gear": ViFeature.GEAR,

@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vigateway.errors import VigatewayError
-from vigateway.replay.frames import MAX_NS_SECONDS, RX, TX, BadLine, FrameBatch, empty_batch
+from vigateway.replay.columns import MAX_NS_SECONDS, RX, TX, BadLine, FrameBatch, empty_batch
 
 _T = TypeVar("_T", bound=np.generic)
 CAN_ERR_FLAG = 0x20000000

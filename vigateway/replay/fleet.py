@@ -34,9 +34,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
 from vigateway.errors import OutputError
-from vigateway.files import load_dbc
 from vigateway.replay.candump import CHUNK_BYTES, LogError, Span, starts_as_candump
 from vigateway.replay.readers import CANDUMP, PYTHON_CAN, is_candump
+from vigateway.small_files import load_dbc
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -140,8 +140,8 @@ def decode_log(
     import numpy as np  # noqa: PLC0415 (the replay stack loads with replay only)
     import pyarrow as pa  # noqa: PLC0415
 
-    from vigateway.replay.decoder import Decoder  # noqa: PLC0415
-    from vigateway.replay.logs import Frames  # noqa: PLC0415
+    from vigateway.replay.compiled import Decoder  # noqa: PLC0415
+    from vigateway.replay.log_set import Frames  # noqa: PLC0415
     from vigateway.replay.output import ArrowTables  # noqa: PLC0415
 
     decoder = Decoder(
@@ -285,8 +285,8 @@ def _decode_one(task: _Task) -> LogResult:
 
 
 def _decode_task(task: _Task) -> LogResult:
-    from vigateway.replay.decode import decode_logs  # noqa: PLC0415
-    from vigateway.replay.logs import Frames  # noqa: PLC0415
+    from vigateway.replay.decode_run import decode_logs  # noqa: PLC0415
+    from vigateway.replay.log_set import Frames  # noqa: PLC0415
 
     frames = Frames(
         [task.log], strict=task.strict, progress=False, on_progress=_report, span=task.span
@@ -481,7 +481,7 @@ def _preload(dbc: str, kind: Format) -> None:
     pyarrow's import alone is a tenth of a second each worker would wait for.
     """
     _database(dbc)
-    importlib.import_module("vigateway.replay.decoder")
+    importlib.import_module("vigateway.replay.compiled")
     importlib.import_module("vigateway.replay.output")
     if kind == "jsonl":
         importlib.import_module("pyarrow.compute")

@@ -36,8 +36,8 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from vigateway.errors import OutputError
-from vigateway.replay.decoder import Decoded
-from vigateway.replay.frames import MAX_NS_SECONDS, FrameBatch
+from vigateway.replay.columns import MAX_NS_SECONDS, FrameBatch
+from vigateway.replay.compiled import Decoded
 
 Format = Literal["jsonl", "csv", "parquet"]
 _FLUSH_ROWS = 300000

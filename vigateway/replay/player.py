@@ -9,7 +9,7 @@ from collections.abc import Callable, Iterator
 import can
 
 from vigateway.errors import ConfigError
-from vigateway.replay.frames import FrameBatch
+from vigateway.replay.columns import FrameBatch
 
 _FINE_S = 0.002  # the last bit before a deadline is spun, not slept (sleep wakes late)
 

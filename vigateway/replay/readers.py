@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from vigateway.replay.candump import LogError, OnBad, Span, read_candump
-from vigateway.replay.frames import FrameBatch, batch_of
+from vigateway.replay.columns import FrameBatch, batch_of
 
 CANDUMP = (".log", ".candump", ".txt")
 PYTHON_CAN = (".asc", ".blf", ".trc", ".csv", ".mf4", ".db")

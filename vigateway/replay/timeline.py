@@ -13,7 +13,7 @@ import msgspec
 from vigateway.config import Config
 from vigateway.errors import OutputError
 from vigateway.messages import VehicleOdometry, VehicleStateReport
-from vigateway.replay.frames import FrameBatch
+from vigateway.replay.columns import FrameBatch
 from vigateway.replay.player import frames_of
 
 

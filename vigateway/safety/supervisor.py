@@ -111,14 +111,6 @@ class StopReason(StrEnum):
 
 FINAL = frozenset({StopReason.SHUTDOWN, StopReason.GATEWAY_ERROR})
 """Stops that never resume: the gateway is ending."""
-CRITICAL = frozenset(
-    {
-        StopReason.STALE_VEHICLE,
-        StopReason.BUS_ERROR,
-        StopReason.FOREIGN_SENDER,
-        StopReason.VEHICLE_FAULT,
-    }
-)
 
 
 @dataclass(frozen=True, slots=True)

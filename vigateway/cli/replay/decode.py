@@ -10,12 +10,12 @@ from collections import Counter
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
-from vigateway.cli.ending import terminate_as_interrupt
+from vigateway.cli.interrupt import terminate_as_interrupt
 from vigateway.cli.options import add_log_options, jobs_number, names, table_or_lines
 from vigateway.errors import OutputError
-from vigateway.files import load_dbc
-from vigateway.replay.decode import check_names, decode_logs
-from vigateway.replay.logs import Frames, check_not_an_input
+from vigateway.replay.decode_run import check_names, decode_logs
+from vigateway.replay.log_set import Frames, check_not_an_input
+from vigateway.small_files import load_dbc
 
 if TYPE_CHECKING:
     from vigateway.replay.fleet import LogResult

@@ -18,11 +18,11 @@ import msgspec
 from vigateway.bus import BusSettings
 from vigateway.cli.options import SPEED_FACTOR, add_log_options
 from vigateway.config import Config, load_config
-from vigateway.replay.logs import Frames, check_not_an_input
+from vigateway.replay.log_set import Frames, check_not_an_input
 from vigateway.replay.player import PlayStats, frames_of, play
 
 if TYPE_CHECKING:
-    from vigateway.node.system import System
+    from vigateway.node.assembly import System
 
 
 def add_parser(
@@ -59,7 +59,7 @@ def _run(args: argparse.Namespace) -> int:
 
 async def run_against_log(config: Config, args: argparse.Namespace) -> int:
     """The gateway on a virtual bus; the log's vehicle side played onto it; its reports out."""
-    from vigateway.node.system import open_system  # noqa: PLC0415
+    from vigateway.node.assembly import open_system  # noqa: PLC0415
 
     check_not_an_input(Path(args.out) if args.out else None, args.logs)
     settings = BusSettings(interface="virtual", channel=f"replay-{uuid.uuid4().hex[:12]}")

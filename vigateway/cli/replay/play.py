@@ -19,7 +19,7 @@ from vigateway.cli.options import (
     positive_number,
 )
 from vigateway.errors import BusError
-from vigateway.replay.logs import Frames
+from vigateway.replay.log_set import Frames
 from vigateway.replay.player import frames_of, play
 
 

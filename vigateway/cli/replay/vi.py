@@ -9,7 +9,7 @@ from pathlib import Path
 
 from vigateway.cli.options import add_log_options, table_or_lines
 from vigateway.config import load_config
-from vigateway.replay.logs import Frames, check_not_an_input
+from vigateway.replay.log_set import Frames, check_not_an_input
 from vigateway.replay.timeline import RecordSink, vi_records
 
 

@@ -16,9 +16,8 @@ import cantools
 import msgspec
 from cantools.database.can import Message, Signal
 
-from vigateway import typed_files
+from vigateway import settings_files
 from vigateway.errors import ConfigError, DbcError
-from vigateway.files import load_dbc
 from vigateway.messages import ControlKind
 from vigateway.platforms.mapping.codec import (
     Binding,
@@ -44,6 +43,7 @@ from vigateway.platforms.mapping.schema import (
     PlatformSpec,
     SignalSpec,
 )
+from vigateway.small_files import load_dbc
 
 # --- loading ---------------------------------------------------------------------------------
 
@@ -314,7 +314,7 @@ def load_mapping(
     gateway's control command kind, which picks the sent messages mapped for it.
     """
     path = Path(path)
-    spec = typed_files.read(path, MappingSpec)
+    spec = settings_files.read(path, MappingSpec)
     if geometry is not None:
         changes = {k: v for k, v in msgspec.structs.asdict(geometry).items() if v is not None}
         spec = msgspec.structs.replace(

@@ -20,9 +20,9 @@ import msgspec
 from vigateway.bus import BusSettings
 from vigateway.config import Config
 from vigateway.link.client import GatewayClient
+from vigateway.node.assembly import open_system
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
-from vigateway.node.system import open_system
 from vigateway.platforms.interface import FrameSender
 from vigateway.sim.ecu import SimEcu
 

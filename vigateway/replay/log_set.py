@@ -11,7 +11,7 @@ from typing import Any
 
 from vigateway.errors import OutputError
 from vigateway.replay.candump import LogError, Span
-from vigateway.replay.frames import BadLine, FrameBatch
+from vigateway.replay.columns import BadLine, FrameBatch
 
 _SHOWN_BAD = 20
 """Malformed lines reported one by one; the rest are counted."""

@@ -30,7 +30,7 @@ from cantools.database.conversion import (
     LinearIntegerConversion,
 )
 
-from vigateway.replay.frames import FrameBatch
+from vigateway.replay.columns import FrameBatch
 
 Column = npt.NDArray[Any]
 

@@ -18,7 +18,7 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin
 import msgspec
 
 from vigateway.errors import ConfigError
-from vigateway.files import read_small_file
+from vigateway.small_files import read_small_file
 
 T = TypeVar("T")
 

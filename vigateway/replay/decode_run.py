@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 from vigateway.errors import DbcError
 from vigateway.replay.candump import LogError
-from vigateway.replay.frames import FrameBatch
+from vigateway.replay.columns import FrameBatch
 
 if TYPE_CHECKING:
     import cantools
@@ -57,7 +57,7 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
     Tables go to ``part`` of each message's folder; ``common_metadata``: write the dataset's
     schema at the end (not from a worker: the run writes it once all parts are there).
     """
-    from vigateway.replay.decoder import Decoder  # noqa: PLC0415
+    from vigateway.replay.compiled import Decoder  # noqa: PLC0415
     from vigateway.replay.output import writer  # noqa: PLC0415
 
     decoder = Decoder(db, messages=messages, signals=signals, strict_length=strict_length)
