@@ -112,6 +112,7 @@ LAYERS: dict[str, int] = {
     "small_files": 1,
     "bus": 1,
     "log": 1,
+    "counters": 0,
     "errors": 0,
     "vigateway": 0,
 }

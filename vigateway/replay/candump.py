@@ -341,9 +341,8 @@ def parse_chunk(buf: bytes, line_base: int, on_bad: OnBad) -> tuple[FrameBatch, 
         if template is None:
             continue
         # Every line of the group at once, through a view of the chunk whose item k is the
-        # ``width`` bytes from offset k: one gather of whole lines, a copy each (3.4 times
-        # faster than gathers character by character; as items of ``width`` bytes, not rows of
-        # bytes, twice as fast again).
+        # ``width`` bytes from offset k: one gather of whole lines, a copy each, as items of
+        # ``width`` bytes rather than rows of bytes or characters (docs/benchmarks.md).
         items = np.ndarray((len(a) - width + 1,), np.dtype((np.void, width)), buf, 0, (1,))
         g = items[starts[rows]].view(np.uint8).reshape(len(rows), width)
         hexed = _hex_fields(g, template)

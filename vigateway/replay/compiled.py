@@ -197,8 +197,7 @@ class Decoder:
         self.counts["unknown_id"] += int(sizes[-1])
         out: list[Decoded] = []
         # Each frame's first 8 bytes as one 64-bit word, for the whole batch at once: a
-        # message's frames are then a gather of words (a gather of rows of bytes, per message,
-        # took 70 us of its 180 with a DBC of 146 messages).
+        # message's frames are then a gather of words, not of rows of bytes (docs/benchmarks.md).
         words = np.ascontiguousarray(batch.data[:, :8]).view("<u8").ravel()
         for code in np.flatnonzero(sizes[:-1]).tolist():
             rows = order[ends[code] - int(sizes[code]) : ends[code]]

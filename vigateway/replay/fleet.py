@@ -79,9 +79,8 @@ def tasks_of(
 ) -> list[tuple[int, Span]]:
     """The tasks of a run of ``jobs`` processes writing ``kind``: :func:`cut_logs`.
 
-    A JSONL task keeps one core busy, a table task about 1.3 (its writer threads): tables
-    are cut into a span per two processes (on two cores, a log of tables cut in two measured
-    no faster than whole; JSONL 12-15 % faster).
+    A JSONL task keeps one core busy, a table task more (its writer threads): tables are cut
+    into a span per two processes, JSONL into one per process (docs/benchmarks.md).
     """
     return cut_logs(logs, jobs if kind == "jsonl" else max(1, jobs // 2), least)
 
