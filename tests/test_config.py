@@ -15,6 +15,7 @@ from vigateway.config import (
     LinkSection,
     NodeSection,
     PlatformSection,
+    PlausibilitySection,
     Ros2Section,
     Ros2Topics,
     SimSection,
@@ -48,6 +49,7 @@ def _documented(section: str) -> set[str]:
         ("sim", SimSection),
         ("ros2", Ros2Section),
         ("ros2.topics", Ros2Topics),
+        ("plausibility", PlausibilitySection),
     ],
 )
 def test_example_documents_every_key(section: str, struct: type) -> None:

@@ -32,6 +32,7 @@ from vigateway.safety import (
     StateMachineReport,
 )
 from vigateway.safety.envelope import EnvelopeConfig, Schedule
+from vigateway.safety.plausibility import PlausibilityConfig
 from vigateway.small_files import read_small_file
 
 _Positive = Annotated[float, msgspec.Meta(gt=0)]
@@ -82,6 +83,19 @@ def _envelope_fields() -> list[tuple[str, Any, Any]]:
 # Built from EnvelopeConfig, as SafetySection is from StateMachineConfig.
 EnvelopeSection = msgspec.defstruct(
     "EnvelopeSection", _envelope_fields(), forbid_unknown_fields=True, frozen=True, kw_only=True
+)
+
+
+# Built from PlausibilityConfig: each threshold above 0 and at most 100,000 (ms or SI units).
+PlausibilitySection = msgspec.defstruct(
+    "PlausibilitySection",
+    [
+        (f.name, Annotated[float, msgspec.Meta(gt=0, le=100_000)], f.default)
+        for f in fields(PlausibilityConfig)
+    ],
+    forbid_unknown_fields=True,
+    frozen=True,
+    kw_only=True,
 )
 
 
@@ -279,6 +293,10 @@ class SimSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     """``[sim]``: run the simulated vehicle in the same process, on the same bus."""
 
     enabled: bool = False
+    unresponsive: bool = False
+    """Fault injection: the vehicle engages and reports, but ignores drive, brake and steering."""
+    steering_unresponsive: bool = False
+    """Fault injection: the steering alone ignores its commands."""
 
 
 class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -291,6 +309,7 @@ class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     ros2: Ros2Section = msgspec.field(default_factory=Ros2Section)
     safety: SafetySection = msgspec.field(default_factory=SafetySection)  # type: ignore[valid-type]
     envelope: EnvelopeSection = msgspec.field(default_factory=EnvelopeSection)  # type: ignore[valid-type]
+    plausibility: PlausibilitySection = msgspec.field(default_factory=PlausibilitySection)  # type: ignore[valid-type]
 
 
 @dataclass(frozen=True, slots=True)
@@ -329,6 +348,8 @@ class Config:
     """The dynamics envelope (its wheelbase is the platform's, set when the gateway is built)."""
     envelope_keys: frozenset[str] = frozenset()
     """The envelope's keys the file sets (the others are the defaults)."""
+    plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
+    """The plausibility monitor's thresholds (``[plausibility]``)."""
     path: Path | None = None
 
     @property
@@ -432,6 +453,7 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
         ros2=_check_ros2(raw.ros2, path),
         envelope=envelope,
         envelope_keys=envelope_keys,
+        plausibility=PlausibilityConfig(**msgspec.structs.asdict(raw.plausibility)),
         path=Path(path) if base is not None else None,
     )
 

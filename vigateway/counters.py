@@ -29,6 +29,7 @@ COUNTERS: dict[str, str] = {
     "violations": "commands refused by the safety state machine in raise mode",
     "report_*": "the safety state machine's findings, by kind",
     "envelope_*": "TX cycles in which a limit of the dynamics envelope acted, by limit",
+    "implausible_*": "findings of the plausibility monitor that began, by finding",
     "emergency_requests": "emergency requests of the stack that began",
     "emergency_cleared": "emergency requests that ended",
     "dbw_dropped_out": "times the vehicle left by-wire unasked, after it had engaged",

@@ -64,6 +64,14 @@ def add_subparser(
     )
     parser.add_argument("--stuck-gear", action="store_true", help="ignore gear requests")
     parser.add_argument("--driver-override", action="store_true", help="the driver holds control")
+    parser.add_argument(
+        "--unresponsive",
+        action="store_true",
+        help="engaged and reporting, but drive, brake and steering ignore their commands",
+    )
+    parser.add_argument(
+        "--steering-unresponsive", action="store_true", help="the steering ignores its commands"
+    )
     parser.set_defaults(func=_run)
 
 
@@ -99,6 +107,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     ecu.model.stuck_gear = args.stuck_gear
     ecu.model.driver_override = args.driver_override
+    ecu.model.unresponsive = args.unresponsive or config.sim.unresponsive
+    ecu.model.steering_unresponsive = args.steering_unresponsive or config.sim.steering_unresponsive
     settings = bus_settings(args, config_bus(config))
     bus = open_bus(settings)
     banner = (

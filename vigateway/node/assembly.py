@@ -43,6 +43,14 @@ class System:
     ecu: SimEcu | None = None
 
 
+def _simulated(platform: DbcPlatform, config: Config) -> SimEcu:
+    """The simulated vehicle of a platform, with the config's fault knobs."""
+    ecu = SimEcu(platform.mapping)
+    ecu.model.unresponsive = config.sim.unresponsive
+    ecu.model.steering_unresponsive = config.sim.steering_unresponsive
+    return ecu
+
+
 def config_bus(config: Config) -> BusSettings:
     """The bus a config names."""
     b = config.bus
@@ -107,7 +115,7 @@ async def open_system(  # noqa: PLR0913 (the parts a caller may bring)
                 msg = "the in-process simulated vehicle needs the virtual bus and a mapping"
                 where = str(config.path) if config.path else None
                 raise ConfigError(msg, path=where, key="sim.enabled")
-            ecu = SimEcu(platform.mapping)
+            ecu = _simulated(platform, config)
             vehicle_bus = open_vehicle_bus(settings)
             sim_task = asyncio.create_task(
                 serve(vehicle_bus, ecu, sim_stop, clock=clock), name="sim"

@@ -42,6 +42,7 @@ from vigateway.safety import DbwState, SafetyStateMachine, StopConfig
 from vigateway.safety.envelope import Envelope, EnvelopeConfig, Limited, Measured
 from vigateway.safety.filters import Derivative
 from vigateway.safety.intake import Intake, IntakeConfig, Message, RejectCode, Rejected
+from vigateway.safety.plausibility import Observed, PlausibilityMonitor
 from vigateway.safety.rate import TokenBucket
 from vigateway.safety.state_machine import Finding
 from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
@@ -90,12 +91,18 @@ class Reports(Protocol):
         """The status to everyone."""
         ...  # pragma: no cover - a protocol
 
+    def publish(self, obj: dict[str, object]) -> None:
+        """One report to every link."""
+        ...  # pragma: no cover - a protocol
+
 
 class Ticks(Protocol):
     """What the core asks of the watchdog (:class:`~vigateway.node.watchdog.Watchdog`)."""
 
     emergency: bool
     """The stack asks for an emergency stop."""
+    implausible: frozenset[StopReason]
+    """What the plausibility monitor finds now."""
 
     def tick(self, now_ns: int) -> Phase:
         """The state of things to the supervisor; the phase to act on."""
@@ -185,6 +192,9 @@ class NodeCore:
         self.intake = Intake(intake_config(config, platform), self.sm)
         self.features = self.intake.config.features
         self.envelope = Envelope(envelope_config(config, platform))
+        self.monitor = PlausibilityMonitor(config.plausibility)
+        self._accel_now: float | None = None
+        """The acceleration measured from the reported speed, as of the last cycle."""
         self.budgets = intake_budgets(config.node.max_intake_hz, start_ns)
         self.sent_motion = Motion()
         """What the last frame asked of the vehicle (a stop starts from it)."""
@@ -363,9 +373,48 @@ class NodeCore:
         self.guard.cycle(failed=status is PlatformStatus.BUS_ERROR)
         self.counts[f"tx_{status}"] += 1
         self.sent_motion = _motion(control, self.sm.odometry.velocity_mps)
+        self._plausible(now_ns, control)
         self.watchdog.tx_ran(now_ns)
         arrived_ns, self._pending_arrival_ns = self._pending_arrival_ns, None
         return arrived_ns
+
+    def _plausible(self, now_ns: int, control: ControlCommand) -> None:
+        """The vehicle against what it was asked: what the monitor finds is critical.
+
+        A finding that is new is logged and reported, and the watchdog ticks at once: the stop
+        starts with the next frame.
+        """
+        assert self.watchdog is not None  # noqa: S101 (attached before the first cycle)
+        assert self.reports is not None  # noqa: S101
+        stamped = self.platform.odometry
+        odometry = self.sm.odometry
+        seen = Observed(
+            asked_accel_mps2=self.sent_motion.accel_mps2,
+            asked_speed_mps=_target_speed(control),
+            asked_steer_rad=self.sent_motion.steer_rad,
+            speed_mps=odometry.velocity_mps if stamped is not None else None,
+            report_ns=stamped.received_ns if stamped is not None else None,
+            accel_mps2=self._accel_now,
+            steer_rad=odometry.front_wheel_angle_rad if self._steer_measured[0] else None,
+        )
+        engaged = self.platform.dbw_state is DbwState.ENABLED
+        found = frozenset(StopReason(f) for f in self.monitor.step(now_ns, seen, engaged=engaged))
+        new = found - self.watchdog.implausible
+        self.watchdog.implausible = found
+        for reason in sorted(new):
+            self.counts[f"implausible_{reason}"] += 1
+            self.log.error(
+                "implausible",
+                finding=str(reason),
+                asked_accel_mps2=round(seen.asked_accel_mps2, 2),
+                speed_mps=round(odometry.velocity_mps, 2),
+                action="safe stop",
+            )
+            self.reports.publish(
+                {"type": "safety_report", "report": "implausible", "finding": str(reason)}
+            )
+        if new:
+            self.watchdog.tick(now_ns)
 
     def _enveloped(self, control: ControlCommand, now_ns: int) -> ControlCommand:
         """The command through the dynamics envelope, at the vehicle's measured state."""
@@ -374,6 +423,7 @@ class NodeCore:
         accel = None
         if stamped is not None:
             accel = self._measured_accel.update(odometry.velocity_mps, stamped.received_ns)
+        self._accel_now = accel
         measured = Measured(
             odometry.velocity_mps,
             odometry.front_wheel_angle_rad if self._steer_measured[0] else None,
@@ -452,6 +502,17 @@ class NodeCore:
             return False
         self.supervisor.stop(reason, now_ns, self.sent_motion)
         return True
+
+
+def _target_speed(control: ControlCommand) -> float | None:
+    """The target speed a command carries with its acceleration, if it carries one."""
+    match control:
+        case AckermannControlCommand():
+            return control.longitudinal.speed
+        case VehicleControlCommand():
+            return control.velocity_mps
+        case _:
+            return None
 
 
 def _motion(control: ControlCommand, velocity_mps: float) -> Motion:

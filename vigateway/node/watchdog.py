@@ -20,7 +20,7 @@ from vigateway.node.reporting import Reporter
 from vigateway.node.sdnotify import SdNotify
 from vigateway.node.tx import TxSchedule
 from vigateway.platforms.interface import PlatformInterface
-from vigateway.safety.supervisor import Motion, Phase, Supervisor
+from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor
 
 _STATUS_EVERY_NS = 1_000_000_000
 
@@ -55,6 +55,8 @@ class Watchdog:
         self._pinged_ns: int | None = None
         self.emergency = False
         """The stack asks for an emergency stop (set by the link it came over)."""
+        self.implausible: frozenset[StopReason] = frozenset()
+        """What the plausibility monitor finds now (set by the node core each TX cycle)."""
 
     def tick(self, now_ns: int) -> Phase:
         """The state of things to the supervisor; the phase to act on."""
@@ -69,6 +71,7 @@ class Watchdog:
             foreign_sender=self.guard.foreign(now_ns),
             vehicle_fault=bool(platform.vehicle_faults()),
             emergency=self.emergency,
+            implausible=self.implausible,
         )
         if phase is not self.phase:
             level = self.log.warning if phase in (Phase.STOPPING, Phase.HOLDING) else self.log.info

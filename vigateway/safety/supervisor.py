@@ -101,6 +101,14 @@ class StopReason(StrEnum):
     has disengaged it)."""
     EMERGENCY = "emergency_request"
     """The stack asked for an emergency stop; the car stays stopped while it asks."""
+    ACTUATOR_UNRESPONSIVE = "actuator_unresponsive"
+    """Asked to accelerate (or to move off), the vehicle does not (the plausibility monitor)."""
+    BRAKE_UNRESPONSIVE = "brake_unresponsive"
+    """Asked to slow down, the vehicle does not."""
+    STEERING_UNRESPONSIVE = "steering_unresponsive"
+    """The reported tire angle stays away from the one asked."""
+    IMPLAUSIBLE_REPORT = "implausible_report"
+    """The reported speed changes faster than any car can."""
     VIOLATION = "safety_violation"
     DISENGAGE_REQUEST = "disengage_request"
     """The stack asked to disengage a moving car: stopped, then disengaged at standstill."""
@@ -242,8 +250,12 @@ class Supervisor:
         foreign_sender: bool = False,
         vehicle_fault: bool = False,
         emergency: bool = False,
+        implausible: frozenset[StopReason] = frozenset(),
     ) -> Phase:
-        """Take the state of things at ``now_ns``; return the phase to act on."""
+        """Take the state of things at ``now_ns``; return the phase to act on.
+
+        ``implausible``: what the plausibility monitor finds now (its reasons).
+        """
         self._reports_seen = self._reports_seen or reports_seen
         self._conditions.clear()
         started_ns = now_ns - self._start_ns
@@ -257,6 +269,7 @@ class Supervisor:
             self._conditions.add(StopReason.VEHICLE_FAULT)
         if emergency:
             self._conditions.add(StopReason.EMERGENCY)
+        self._conditions.update(implausible)
         for condition in sorted(self._conditions):
             self.stop(condition, now_ns, motion)
         if self._phase is Phase.ACTIVE:

@@ -92,6 +92,11 @@ class VehicleModel:
     driver_override: bool = False
     stuck_gear: bool = False
     """Fault injection: the transmission ignores gear requests."""
+    unresponsive: bool = False
+    """Fault injection: engaged and reporting as ever, but neither drive, brake nor steering
+    follow their commands (the car coasts, its wheel held)."""
+    steering_unresponsive: bool = False
+    """Fault injection: the steering alone ignores its commands (held where it is)."""
     commands: Commands = field(default_factory=Commands)
     _pending: dict[str, _Pending] = field(default_factory=dict)
 
@@ -116,7 +121,7 @@ class VehicleModel:
 
     def _desired_accel(self) -> float:
         p, c = self.params, self.commands
-        if not self.dbw_engaged:
+        if not self.dbw_engaged or self.unresponsive:
             return 0.0
         if c.speed_mps is not None:
             return self._speed_mode_accel(c.speed_mps, c.accel_mps2)
@@ -150,7 +155,7 @@ class VehicleModel:
 
     def _desired_steer(self) -> float:
         c = self.commands
-        if not self.dbw_engaged:
+        if not self.dbw_engaged or self.unresponsive or self.steering_unresponsive:
             return self.steer_rad
         if c.steer_rad is not None:
             return c.steer_rad

@@ -1,0 +1,53 @@
+"""A vehicle that does not obey: found by the plausibility monitor, stopped with hazards.
+
+The simulated vehicle with ``[sim] unresponsive = true`` engages and reports as ever, fresh
+counters and good checksums, but neither drives nor steers. The stack asks 1 m/s^2 and 0.1 rad;
+the frames on the bus are recorded and decoded with the DBC. On the loop's virtual time.
+"""
+
+from __future__ import annotations
+
+import cantools
+import pytest
+
+from vigateway.messages import Blinker
+from vigateway.safety.supervisor import Phase, StopReason
+
+from .harness import drive, recorded, running
+
+pytestmark = [pytest.mark.asyncio, pytest.mark.looptime(start=1000)]
+S = 1_000_000_000
+FOUND = {StopReason.ACTUATOR_UNRESPONSIVE, StopReason.STEERING_UNRESPONSIVE}
+
+
+async def test_an_unresponsive_vehicle_is_found_within_3_s_and_stopped_with_hazards() -> None:
+    async with running(sim={"unresponsive": True}) as rig:
+        db = cantools.database.load_file(rig.gateway.platform.mapping.dbc_path)  # type: ignore[attr-defined]
+        with recorded(rig) as heard:
+            rig.engage()
+            async with rig.streaming(lambda: drive(speed=5.0, accel=1.0, steer=0.1)):
+                await rig.until(lambda: bool(rig.gateway.supervisor.critical & FOUND), timeout=5)
+                await rig.until(lambda: rig.ecu.model.blinker == Blinker.HAZARD, timeout=2)
+        assert rig.gateway.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)
+        assert rig.gateway.supervisor.reason in FOUND
+    frames = [(t, f) for t, f in heard.frames if f.arbitration_id in (0x100, 0x102)]
+    decoded = [
+        (t, f.arbitration_id, db.decode_message(f.arbitration_id, f.data, decode_choices=False))
+        for t, f in frames
+    ]
+    engaged_at = next(t for t, i, d in decoded if i == 0x100 and d["EnableCmd"] == 1)
+    asked = [(t, d["AccelCmd"]) for t, i, d in decoded if i == 0x100 and d["EnableCmd"] == 1]
+    assert max(a for _, a in asked) > 0.9  # the stack's 1 m/s^2 went out
+    # The finding, then the stop: from it on, no frame asks for acceleration.
+    first_stop = next(t for t, a in asked if t > engaged_at and a < 0)
+    assert first_stop - engaged_at <= 3 * S, (first_stop - engaged_at) / S
+    assert all(a <= 0 for t, a in asked if t >= first_stop)
+    hazards = next(t for t, i, d in decoded if i == 0x102 and d["BlinkerCmd"] == Blinker.HAZARD)
+    assert hazards - engaged_at <= 3.5 * S, (hazards - engaged_at) / S
+
+
+async def test_a_vehicle_that_obeys_raises_no_finding() -> None:
+    async with running() as rig:
+        await rig.engage_and_drive(seconds=5.0)
+        assert rig.gateway.supervisor.phase is Phase.ACTIVE
+        assert not any(k.startswith("implausible_") for k in rig.gateway.counts)
