@@ -340,7 +340,7 @@ class NodeCore:
             self.watchdog.emergency = on
             self.counts["emergency_requests" if on else "emergency_cleared"] += 1
             (self.log.warning if on else self.log.info)("emergency_request", on=on)
-            if on and not self.intake.closed:
+            if on:
                 self.watchdog.tick(now_ns)
 
     # --- the TX decision ---------------------------------------------------------------------

@@ -80,16 +80,16 @@ class HandBack:
                     raise
         return "bound" if core.supervisor.stop_overdue(self.clock()) else "standstill"
 
-    async def last_resort(self, err: BaseException) -> str:
+    async def last_resort(self, err: BaseException) -> str | None:
         """A task failed (or the gateway was cancelled): the stop played, then disengaged.
 
-        Returns how the vehicle was handed back. Nothing here may hide the error that ended
-        the gateway.
+        Returns how the vehicle was handed back (None: nothing was ever sent, so nothing is
+        handed back). Nothing here may hide the error that ended the gateway.
         """
         if not self.core.tx_started:
             with contextlib.suppress(Exception):
                 self.log.error("gateway_failed", action="none: nothing was sent", error=repr(err))
-            return "nothing was sent"
+            return None
         with contextlib.suppress(Exception):
             self.log.error("gateway_failed", action="safe stop", error=repr(err))
         try:
