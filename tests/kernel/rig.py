@@ -78,7 +78,8 @@ def tier_config(workdir: Path) -> Path:
     every report's deadline and the command timeout are ``SLOW`` times longer, and so is the
     engage's debounce: the "disabled" reports the gateway may still read after its enable went
     out (three at 20 ms on a real machine; under emulation its reading lags further behind the
-    vehicle's reports, and an engage was refused now and then with no fault at all).
+    vehicle's reports, and an engage was refused now and then with no fault at all). So are
+    the plausibility monitor's durations: a starved vehicle process moves off late.
     """
     if SLOW == 1:
         return VCAN0
@@ -107,7 +108,11 @@ def tier_config(workdir: Path) -> Path:
     text = VCAN0.read_text().replace(
         'name = "reference"\n', f'name = "reference"\nmapping = "{mapping.as_posix()}"\n', 1
     )
-    config.write_text(f"{text}\n[watchdog]\ncommand_timeout_ms = {200 * SLOW:g}\n")
+    plausibility = (
+        f"[plausibility]\naccel_ms = {1000 * SLOW:g}\nstart_ms = {2000 * SLOW:g}\n"
+        f"steer_ms = {1000 * SLOW:g}\n"
+    )
+    config.write_text(f"{text}\n[watchdog]\ncommand_timeout_ms = {200 * SLOW:g}\n{plausibility}")
     return config
 
 
