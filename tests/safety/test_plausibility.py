@@ -222,3 +222,66 @@ def test_a_vehicle_that_ignores_commands_always_trips_it_within_its_second(
     finding comes at the duration exactly (50 cycles of 20 ms), whatever the speed."""
     found = _run(PlausibilityMonitor(PlausibilityConfig()), 51, asked=asked, accel=0.0, speed=speed)
     assert _first(found, A.ACTUATOR_UNRESPONSIVE) == 50
+
+
+@pytest.mark.parametrize(
+    ("values", "expected"),
+    [
+        # Asked nothing, and slowing or speeding up: neither is an unresponsive actuator.
+        ({"asked": 0.0, "accel": -1.5}, frozenset()),
+        ({"asked": 0.0, "accel": 1.5}, frozenset()),
+        # A small acceleration asked, and a deceleration instead: short by 1.3.
+        ({"asked": 0.5, "accel": -0.8}, {A.ACTUATOR_UNRESPONSIVE}),
+        # Speeding up past what was asked is no brake that fails.
+        ({"asked": 0.5, "accel": 2.0}, frozenset()),
+        # The margins are open: exactly at them, nothing.
+        ({"asked": 1.5, "accel": 0.0, "target": 5.5}, frozenset()),
+        ({"asked": -2.0, "accel": 0.0, "target": 4.5}, frozenset()),
+        ({"asked": -2.0, "accel": -1.0}, frozenset()),
+        ({"steer_asked": 0.1, "steer": 0.0}, frozenset()),
+    ],
+)
+def test_the_conditions_at_their_edges(values: dict[str, float], expected: frozenset[str]) -> None:
+    found = _run(PlausibilityMonitor(PlausibilityConfig()), 60, **values)
+    assert found[-1] == expected
+
+
+def test_the_start_at_its_edges() -> None:
+    def start(**values: float) -> frozenset[Implausible]:
+        return _run(PlausibilityMonitor(PlausibilityConfig()), 101, speed=0.0, **values)[-1]
+
+    assert start(asked=0.5) == {A.ACTUATOR_UNRESPONSIVE}  # at least start_accel_mps2
+    assert start(asked=0.5, target=0.5) == frozenset()  # a target at the margin: not leaving
+    moving_slowly = _run(PlausibilityMonitor(PlausibilityConfig()), 101, speed=0.1, asked=1.0)
+    assert moving_slowly[-1] == frozenset()  # 0.1 m/s is no standstill
+
+
+def test_the_jump_at_its_edges() -> None:
+    def jumped(delta: float, elapsed_ns: int) -> bool:
+        monitor = PlausibilityMonitor(PlausibilityConfig())
+        monitor.step(0, _seen(speed=5.0, at=0), engaged=False)
+        now = elapsed_ns
+        return A.IMPLAUSIBLE_REPORT in monitor.step(
+            now, _seen(speed=5.0 + delta, at=now), engaged=False
+        )
+
+    assert not jumped(1.875, 125 * MS)  # exactly 15 m/s^2: not beyond
+    assert not jumped(1.4999999999, 100 * MS)  # just under it, over a window of exactly 0.1 s
+    assert jumped(1.5000001, 100 * MS)
+
+
+def test_a_speed_with_no_report_time_is_not_judged() -> None:
+    monitor = PlausibilityMonitor(PlausibilityConfig())
+    seen = Observed(0.0, None, 0.0, None, 5, 0.0, None)  # a speed, but when is unknown
+    assert monitor.step(0, seen, engaged=False) == frozenset()
+    assert (
+        monitor.step(10**9, Observed(0.0, None, 0.0, 99.0, None, 0.0, None), engaged=False)
+        == frozenset()
+    )
+
+
+def test_forwards_slowly_is_forwards() -> None:
+    """With a lower anchor speed, 0.8 m/s forwards is judged forwards."""
+    monitor = PlausibilityMonitor(PlausibilityConfig(min_speed_mps=0.5))
+    found = _run(monitor, 60, asked=1.5, accel=0.0, speed=0.8)
+    assert found[-1] == {A.ACTUATOR_UNRESPONSIVE}
