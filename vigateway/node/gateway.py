@@ -41,8 +41,7 @@ from vigateway.safety.intake import Message, Rejected
 if TYPE_CHECKING:
     from vigateway.ros2.link import Ros2Link
 
-_SLICE_NS = 250_000
-"""The link's messages are acted on for at most this long before the loop's timers run."""
+_SLICE_NS, _BATCH = 1_000_000, 8  # the safety task's turn: a slow machine keeps up too
 
 
 class Gateway:
@@ -196,19 +195,21 @@ class Gateway:
         """Act on the link's messages; the TX cycle first.
 
         A queue that is never empty would keep the loop here (a get from a non-empty queue
-        does not yield): after ``_SLICE_NS`` of work the task lets the timers run.
+        does not yield): after ``_BATCH`` messages and ``_SLICE_NS`` of work the task lets the
+        timers run.
         """
         queue = self.queue
         while True:
             item = await queue.get()
-            started_ns = self.clock()
+            started_ns, done = self.clock(), 0
             while item is not None:
                 self.handle(item)
+                done += 1
                 if queue.empty():
                     break
-                if self.clock() - started_ns > _SLICE_NS:
+                if done >= _BATCH and self.clock() - started_ns > _SLICE_NS:
                     await asyncio.sleep(0)
-                    started_ns = self.clock()
+                    started_ns, done = self.clock(), 0
                 item = queue.get_nowait()
             if item is None:
                 return
