@@ -193,7 +193,8 @@ class LinkServer:
     def _queue(self, item: Received) -> None:
         """Hand a good message to the safety task, as the gateway's screen says."""
         screened = self.screen(item.message, item.arrived_ns)
-        if screened is True:
+        if screened is True:  # taken: nothing to act on (every datagram is accounted for)
+            self.counts["accepted"] += 1
             return None
         if screened is not False:
             code, reason = str(screened.code), screened.reason
