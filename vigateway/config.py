@@ -226,7 +226,7 @@ class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_on
     """Senders remembered at once (rate limits, reply encodings); more are refused."""
     max_subscribers: Annotated[int, _range(1, 10_000)] = 16
     """Subscribers at once; more subscriptions are refused."""
-    max_datagrams_per_turn: Annotated[int, _range(1, 10_000)] = 8
+    max_datagrams_per_turn: Annotated[int, _range(1, 10_000)] = 32
     """Datagrams read per wake-up of a socket: a flood cannot hold the loop from the TX cycle."""
     key_file: str | None = None
     """Accept only datagrams signed with this key (HMAC-SHA256; the file mode must be 0600)."""
