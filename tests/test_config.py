@@ -7,11 +7,13 @@ import tomllib
 from dataclasses import fields
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from vigateway.cli import main
 from vigateway.config import (
     BusSection,
+    EmergencySection,
     LinkSection,
     NodeSection,
     PlatformSection,
@@ -19,6 +21,7 @@ from vigateway.config import (
     Ros2Section,
     Ros2Topics,
     SimSection,
+    StopSection,
     WatchdogSection,
     load_config,
     parse_config,
@@ -26,6 +29,7 @@ from vigateway.config import (
 from vigateway.errors import ConfigError
 from vigateway.safety import PROBLEMATIC_REPORTS, Limits, StateMachineConfig, StateMachineReport
 from vigateway.safety.envelope import EnvelopeConfig
+from vigateway.safety.supervisor import DEFAULT_CAUSES
 
 EXAMPLE = Path(__file__).parent.parent / "configs" / "example.toml"
 
@@ -45,6 +49,8 @@ def _documented(section: str) -> set[str]:
         ("bus", BusSection),
         ("node", NodeSection),
         ("watchdog", WatchdogSection),
+        ("stop", StopSection),
+        ("emergency", EmergencySection),
         ("link", LinkSection),
         ("sim", SimSection),
         ("ros2", Ros2Section),
@@ -67,6 +73,9 @@ def test_example_lists_every_key_with_its_default() -> None:
     assert settings.raise_on == PROBLEMATIC_REPORTS
     assert config.node == NodeSection()
     assert config.watchdog == WatchdogSection()
+    assert msgspec.structs.replace(config.stop, causes={}) == StopSection()
+    assert config.stop.causes == DEFAULT_CAUSES  # every cause, each with its default
+    assert config.emergency == EmergencySection()
     assert config.link == LinkSection()
     assert config.sim == SimSection()
     assert config.ros2 == Ros2Section()
@@ -209,10 +218,15 @@ def test_demo_in_raise_mode_reports_rejections(
     ("doc", "key", "message"),
     [
         (
-            "[watchdog]\nstop_decel_mps2 = 5\n",
-            "watchdog.stop_decel_mps2",
+            "[stop]\nemergency_decel_mps2 = 5\n",
+            "stop.emergency_decel_mps2",
             "beyond the braking limit",
         ),
+        ("[stop]\nhold_accel_mps2 = 3.5\n", "stop.hold_accel_mps2", "beyond the braking limit"),
+        ("[stop]\ncauses = {shutdown = 'soft'}\n", "stop.causes.shutdown", "'comfortable'"),
+        ("[stop]\ncauses = {shut_down = 'emergency'}\n", "stop.causes", "'shutdown'"),
+        ("[watchdog]\nstop_decel_mps2 = 2\n", "watchdog.stop_decel_mps2", "moved to"),
+        ("[emergency]\nheartbeat_timeout_ms = 0\n", "emergency.heartbeat_timeout_ms", ">= 1"),
         ("[watchdog]\ncommand_timeout_ms = 10\n", "watchdog.command_timeout_ms", "shorter than"),
         ("[node]\ncycle_time_ms = 1\n", "node.cycle_time_ms", ">= 5"),
         ("[node]\ncontrol_command = 'torque'\n", "node.control_command", "'high_level'"),

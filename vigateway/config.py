@@ -33,6 +33,8 @@ from vigateway.safety import (
 )
 from vigateway.safety.envelope import EnvelopeConfig, Schedule
 from vigateway.safety.plausibility import PlausibilityConfig
+from vigateway.safety.stop import StopConfig
+from vigateway.safety.supervisor import COMFORTABLE_STOP, EMERGENCY_STOP, StopProfile, StopReason
 from vigateway.small_files import read_small_file
 
 _Positive = Annotated[float, msgspec.Meta(gt=0)]
@@ -111,6 +113,8 @@ class PlatformSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, k
     """This vehicle's wheelbase (default: the mapping's; ``vigateway check`` says which)."""
     steering_ratio: Annotated[float, msgspec.Meta(gt=0, le=100)] | None = None
     """Steering-wheel angle per tire angle (default: the mapping's)."""
+    wheel_radius_m: Annotated[float, msgspec.Meta(ge=0.05, le=5)] | None = None
+    """The tyres' rolling radius (default: the mapping's): wheel speeds become a second speed."""
 
 
 def _range(lo: float, hi: float) -> msgspec.Meta:
@@ -189,10 +193,6 @@ class WatchdogSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, k
 
     command_timeout_ms: Annotated[float, _range(1, 60_000)] = 200
     """No fresh command for this long: smooth stop with hazards."""
-    stop_decel_mps2: Annotated[float, _range(0.1, 10)] = 2.0
-    stop_jerk_mps3: Annotated[float, _range(0.1, 50)] = 1.5
-    hold_accel_mps2: Annotated[float, _range(0.1, 10)] = 1.0
-    """Brake hold at standstill after the stop."""
     resume_cycles: Annotated[int, _range(1, 10_000)] = 10
     """After a stop, control returns after this many cycles of fresh commands ..."""
     resume_requires_engage: bool = True
@@ -204,6 +204,47 @@ class WatchdogSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, k
     disengage_after_ms: Annotated[float, _range(1, 600_000)] = 5000
     """Shutdown or a failed task: disengage at measured standstill, or this long after the
     planned stop should have ended (the car is still moving: reported as an error)."""
+
+
+class StopSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[stop]``: the two stop profiles, and which one each cause stops with."""
+
+    comfortable_decel_mps2: Annotated[float, _range(0.1, 10)] = COMFORTABLE_STOP.decel_mps2
+    comfortable_jerk_mps3: Annotated[float, _range(0.1, 50)] = COMFORTABLE_STOP.jerk_mps3
+    emergency_decel_mps2: Annotated[float, _range(0.1, 10)] = EMERGENCY_STOP.decel_mps2
+    emergency_jerk_mps3: Annotated[float, _range(0.1, 50)] = EMERGENCY_STOP.jerk_mps3
+    hold_accel_mps2: Annotated[float, _range(0.1, 10)] = EMERGENCY_STOP.hold_accel_mps2
+    """Brake hold at standstill after either stop."""
+    causes: dict[StopReason, StopProfile] = msgspec.field(default_factory=dict)
+    """A cause's profile where it differs from the default (``{stale_commands = ...}``)."""
+
+    def profiles(self) -> dict[StopProfile, StopConfig]:
+        """The two profiles as the supervisor takes them."""
+        hold = self.hold_accel_mps2
+        return {
+            StopProfile.COMFORTABLE: StopConfig(
+                self.comfortable_decel_mps2, self.comfortable_jerk_mps3, hold
+            ),
+            StopProfile.EMERGENCY: StopConfig(
+                self.emergency_decel_mps2, self.emergency_jerk_mps3, hold
+            ),
+        }
+
+
+class EmergencySection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """``[emergency]``: the emergency stop that holds until an explicit clear."""
+
+    heartbeat_timeout_ms: Annotated[float, _range(1, 600_000)] | None = None
+    """Silence on the external emergency heartbeat this long is an emergency, from the start
+    on (none: no heartbeat is watched)."""
+
+
+_MOVED = {
+    "watchdog.stop_decel_mps2": "stop.emergency_decel_mps2",
+    "watchdog.stop_jerk_mps3": "stop.emergency_jerk_mps3",
+    "watchdog.hold_accel_mps2": "stop.hold_accel_mps2",
+}
+"""Keys of earlier releases and where they went."""
 
 
 class LinkSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -263,6 +304,13 @@ class Ros2Topics(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     """The gateway's status as JSON (``std_msgs/String``), as the UDP link sends it."""
     safety_report: _RosName = "/vehicle/vigateway/safety_report"
     """Each safety report as JSON (``std_msgs/String``): why a command was clamped."""
+    emergency_heartbeat: _RosName = "/external/selected/heartbeat"
+    """The external emergency heartbeat (``tier4_external_api_msgs/Heartbeat``), watched when
+    ``[emergency] heartbeat_timeout_ms`` is set."""
+    clear_emergency: _RosName = "/vehicle/vigateway/clear_emergency"
+    """The service (``std_srvs/Trigger``) that clears a held emergency stop."""
+    diagnostics: _RosName = "/diagnostics"
+    """``diagnostic_msgs/DiagnosticArray``: one status per concern, each second and on change."""
 
 
 class Ros2Section(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -297,6 +345,8 @@ class SimSection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     """Fault injection: the vehicle engages and reports, but ignores drive, brake and steering."""
     steering_unresponsive: bool = False
     """Fault injection: the steering alone ignores its commands."""
+    speed_mismatch: bool = False
+    """Fault injection: the wheel speeds read twice the vehicle's speed."""
 
 
 class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
@@ -304,6 +354,8 @@ class _File(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     bus: BusSection = msgspec.field(default_factory=BusSection)
     node: NodeSection = msgspec.field(default_factory=NodeSection)
     watchdog: WatchdogSection = msgspec.field(default_factory=WatchdogSection)
+    stop: StopSection = msgspec.field(default_factory=StopSection)
+    emergency: EmergencySection = msgspec.field(default_factory=EmergencySection)
     link: LinkSection = msgspec.field(default_factory=LinkSection)
     sim: SimSection = msgspec.field(default_factory=SimSection)
     ros2: Ros2Section = msgspec.field(default_factory=Ros2Section)
@@ -330,6 +382,7 @@ class PlatformSettings:
     dbc: Path | None = None
     wheelbase_m: float | None = None
     steering_ratio: float | None = None
+    wheel_radius_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -341,6 +394,8 @@ class Config:
     bus: BusSection = field(default_factory=BusSection)
     node: NodeSection = field(default_factory=NodeSection)
     watchdog: WatchdogSection = field(default_factory=WatchdogSection)
+    stop: StopSection = field(default_factory=StopSection)
+    emergency: EmergencySection = field(default_factory=EmergencySection)
     link: LinkSection = field(default_factory=LinkSection)
     sim: SimSection = field(default_factory=SimSection)
     ros2: Ros2Section = field(default_factory=Ros2Section)
@@ -427,13 +482,20 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
 
     ``path`` names it in errors; ``base`` is the folder its relative file names start from.
     """
-    raw = settings_files.decode(text, _File, path)
+    try:
+        raw = settings_files.decode(text, _File, path)
+    except ConfigError as err:
+        if err.key in _MOVED:
+            msg = f"moved to {_MOVED[err.key]!r}"
+            raise ConfigError(msg, path=path, key=err.key) from None
+        raise
     platform = PlatformSettings(
         raw.platform.name,
         _resolve(base, raw.platform.mapping),
         _resolve(base, raw.platform.dbc),
         raw.platform.wheelbase_m,
         raw.platform.steering_ratio,
+        raw.platform.wheel_radius_m,
     )
     safety = _safety(raw.safety, path)
     envelope, envelope_keys = _envelope(raw.envelope, path)
@@ -448,6 +510,8 @@ def parse_config(text: str | bytes, path: str = "<config>", base: Path | None = 
         bus=raw.bus,
         node=raw.node,
         watchdog=raw.watchdog,
+        stop=raw.stop,
+        emergency=raw.emergency,
         link=link,
         sim=raw.sim,
         ros2=_check_ros2(raw.ros2, path),
@@ -484,11 +548,11 @@ def _check_ros2(ros2: Ros2Section, path: str) -> Ros2Section:
 def _check_watchdog(raw: _File, machine: StateMachineConfig, path: str) -> None:
     """Rules between sections: the safe stop must be within the safety limits."""
     brake = -machine.accel_limits.min
-    for key in ("stop_decel_mps2", "hold_accel_mps2"):
-        value = getattr(raw.watchdog, key)
+    for key in ("comfortable_decel_mps2", "emergency_decel_mps2", "hold_accel_mps2"):
+        value = getattr(raw.stop, key)
         if value > brake:
             msg = f"{value} is beyond the braking limit of safety.accel_limits ({brake})"
-            raise ConfigError(msg, path=path, key=f"watchdog.{key}")
+            raise ConfigError(msg, path=path, key=f"stop.{key}")
     if raw.watchdog.command_timeout_ms < raw.node.cycle_time_ms:
         msg = (
             f"{raw.watchdog.command_timeout_ms} ms is shorter than node.cycle_time_ms "

@@ -179,6 +179,36 @@ class ModeChangeRequest:
 
 
 @dataclass(frozen=True, slots=True)
+class EmergencyRequest:
+    """The stack or an operator asks for an emergency stop (``emergency=False``: asks no more).
+
+    The stop holds until an :class:`EmergencyClear`; the end of the request does not end it.
+    """
+
+    stamp_ns: int = 0
+    emergency: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class EmergencyClear:
+    """The explicit end of a held emergency stop (refused while the request still stands)."""
+
+    stamp_ns: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class EmergencyHeartbeat:
+    """The external emergency watcher is alive (``[emergency] heartbeat_timeout_ms``)."""
+
+    stamp_ns: int = 0
+
+
+Emergency = EmergencyRequest | EmergencyClear | EmergencyHeartbeat
+"""The emergency stop's messages (done by the node, never by the intake)."""
+EMERGENCY_MESSAGES = (EmergencyRequest, EmergencyClear, EmergencyHeartbeat)
+
+
+@dataclass(frozen=True, slots=True)
 class VehicleStateReport:
     """Body and drivetrain state as the vehicle reports it; fuel in percent (0-100)."""
 

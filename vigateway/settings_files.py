@@ -22,7 +22,9 @@ from vigateway.small_files import read_small_file
 
 T = TypeVar("T")
 
-_AT = re.compile(r"^(?P<message>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.DOTALL)
+_AT = re.compile(
+    r"^(?P<message>.*?)(?: - at (?P<dict_key>`key` in )?`\$(?P<path>[^`]*)`)?$", re.DOTALL
+)
 _UNKNOWN = re.compile(r"^Object contains unknown field `(?P<name>[^`]+)`$")
 _PARTS = re.compile(r"[^.\[\]]+|\[\d+\]")
 
@@ -126,8 +128,12 @@ def translate(
         suffix = f" (did you mean {hint[0]!r}?)" if hint else f" (known keys: {', '.join(known)})"
         full = f"{key}.{name}" if key else name
         return ConfigError("unknown key" + suffix, path=path, key=full)
-    allowed = _choices(_type_at(root, key))
-    if allowed and message.startswith("Invalid enum value"):
+    tp = _type_at(root, key)
+    if match and match["dict_key"]:  # a table's key, not its value
+        tp = next((get_args(alt)[0] for alt in _unwrap(tp) if get_origin(alt) is dict), None)
+        message = message.replace("value", "key", 1)
+    allowed = _choices(tp)
+    if allowed and message.startswith(("Invalid enum value", "Invalid enum key")):
         message += f" (allowed: {', '.join(repr(a) for a in allowed)})"
     return ConfigError(message, path=path, key=key or None)
 

@@ -42,8 +42,8 @@ CYCLE_MS = 20
 class CoreRig:
     """The core, the vehicle and the monitor, stepped one TX cycle at a time."""
 
-    def __init__(self, node: str = "") -> None:
-        self.config = parse_config(BASE.replace("[node]\n", f"[node]\n{node}"))
+    def __init__(self, node: str = "", extra: str = "") -> None:
+        self.config = parse_config(BASE.replace("[node]\n", f"[node]\n{node}") + extra)
         self.now = 10_000 * MS
         self.sent: list[can.Message] = []
         platform = build_platform(self.config, self.sent.append)
@@ -195,7 +195,8 @@ def test_the_hand_back_stops_a_moving_car_first(rig: CoreRig) -> None:
     assert rig.core.supervisor.phase is Phase.STOPPING
     while not rig.core.may_hand_back(rig.now):
         rig.cycle()
-    assert abs(rig.ecu.model.velocity_mps) < 0.1
+    assert abs(rig.core.sm.odometry.velocity_mps) <= 0.1  # measured standstill ...
+    assert abs(rig.ecu.model.velocity_mps) < 0.2  # ... the car itself a report later
     assert not rig.core.needs_stop(StopReason.SHUTDOWN, rig.now)  # standing: nothing to stop
 
 

@@ -11,7 +11,7 @@ import cantools
 import pytest
 
 from vigateway.messages import Blinker
-from vigateway.safety.supervisor import Phase, StopReason
+from vigateway.safety.supervisor import COMFORTABLE_STOP, Phase, StopReason
 
 from .harness import drive, recorded, running
 
@@ -51,3 +51,28 @@ async def test_a_vehicle_that_obeys_raises_no_finding() -> None:
         await rig.engage_and_drive(seconds=5.0)
         assert rig.gateway.supervisor.phase is Phase.ACTIVE
         assert not any(k.startswith("implausible_") for k in rig.gateway.counts)
+
+
+async def test_wheels_that_disagree_with_the_speed_are_found_and_stopped_comfortably() -> None:
+    """``[sim] speed_mismatch``: the wheel speeds read twice the speed; the comfortable stop."""
+    async with running(sim={"speed_mismatch": True}) as rig:
+        g = rig.gateway
+        db = cantools.database.load_file(g.platform.mapping.dbc_path)  # type: ignore[attr-defined]
+        with recorded(rig) as heard:
+            rig.engage()
+            async with rig.streaming(lambda: drive(speed=5.0, accel=1.0)):
+                await rig.until(lambda: StopReason.SPEED_MISMATCH in g.supervisor.critical, 5)
+                found_at = rig.now_ns()
+                await rig.until(lambda: rig.ecu.model.blinker == Blinker.HAZARD, timeout=2)
+                await rig.until(lambda: g.supervisor.phase is Phase.HOLDING, timeout=20)
+        assert g.supervisor.reason is StopReason.SPEED_MISMATCH
+        assert g.supervisor.profile == COMFORTABLE_STOP
+        assert g.counts["implausible_speed_mismatch"] == 1
+    asked = [
+        (t, db.decode_message(0x100, f.data, decode_choices=False)["AccelCmd"])
+        for t, f in heard.frames
+        if f.arbitration_id == 0x100
+    ]
+    braking = [a for t, a in asked if t > found_at]
+    assert min(braking) >= -COMFORTABLE_STOP.decel_mps2 - 0.01  # never harder than comfortable
+    assert min(braking) < -0.5  # and a stop it is

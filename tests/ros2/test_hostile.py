@@ -137,11 +137,13 @@ async def test_a_flood_of_one_mode_request_costs_one_pass(tmp_path: Path) -> Non
 
 
 async def test_an_emergency_pulse_is_never_superseded(tmp_path: Path) -> None:
-    """``true`` then ``false`` in one take: the request still stops the car."""
+    """``true`` then ``false`` in one take: the request still stops the car, and holds it."""
     domain = domain_id()
     async with gateway(config(domain, max_rate_hz=5)) as (system, _monitor):
         g = system.gateway
         assert await hostile(tmp_path, domain, "emergency_pulse") == 3
         assert g.counts["emergency_requests"] == 1, dict(g.counts)
-        assert g.supervisor.reason is StopReason.EMERGENCY
-        assert StopReason.EMERGENCY not in g.supervisor.critical  # and its end was taken too
+        assert g.counts["emergency_request_ended"] == 1, dict(g.counts)  # its end was taken too
+        # The stop holds until a clear, whatever else a busy machine adds (late reports).
+        assert StopReason.EMERGENCY in g.supervisor.critical
+        assert g.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)

@@ -27,6 +27,34 @@ A = Implausible
 def test_the_defaults_are_the_anchors() -> None:
     c = PlausibilityConfig()
     assert (c.accel_error_mps2, c.accel_ms, c.min_speed_mps) == (1.0, 1000, 1.39)
+    assert (c.speed_mismatch_mps, c.speed_mismatch_ms) == (1.0, 500)
+
+
+def test_two_speeds_that_disagree_are_a_speed_mismatch_engaged_or_not() -> None:
+    for engaged in (True, False):
+        found = _run(
+            PlausibilityMonitor(PlausibilityConfig()), 30, engaged=engaged, speed=5.0, wheels=6.01
+        )
+        assert _first(found, A.SPEED_MISMATCH) == 25  # 500 ms at 20 ms a cycle
+        assert found[-1] == {A.SPEED_MISMATCH}
+
+
+def test_speeds_within_the_margin_or_without_a_second_source_are_no_mismatch() -> None:
+    monitor = PlausibilityMonitor(PlausibilityConfig())
+    assert not any(_run(monitor, 100, speed=5.0, wheels=6.0))  # 1.0 apart exactly: open margin
+    assert not any(_run(monitor, 100, speed=5.0, wheels=None))  # no wheel speeds (or radius)
+    assert not any(_run(monitor, 100, speed=None, wheels=6.0, accel=None))  # no speed yet
+    # A speed without sign (as some kits report it) against wheels turning backwards: alike.
+    assert not any(_run(monitor, 100, speed=5.0, wheels=-5.2, engaged=False))
+    assert not any(_run(monitor, 100, speed=-5.0, wheels=5.2, engaged=False))
+
+
+def test_a_mismatch_that_breaks_starts_again() -> None:
+    monitor = PlausibilityMonitor(PlausibilityConfig())
+    assert not any(_run(monitor, 20, speed=5.0, wheels=7.0))
+    assert not any(_run(monitor, 1, start=20 * CYCLE, speed=5.0, wheels=5.0))
+    found = _run(monitor, 30, start=21 * CYCLE, speed=5.0, wheels=7.0)
+    assert _first(found, A.SPEED_MISMATCH) == 25
 
 
 @pytest.mark.parametrize("name", PlausibilityConfig.__slots__)
@@ -45,9 +73,10 @@ def _seen(
     steer_asked: float = 0.0,
     steer: float | None = None,
     target: float | None = None,
+    wheels: float | None = None,
 ) -> Observed:
     report = at if speed is not None else None
-    return Observed(asked, target, steer_asked, speed, report, accel, steer)
+    return Observed(asked, target, steer_asked, speed, report, accel, steer, wheels)
 
 
 def _run(

@@ -6,8 +6,12 @@ import pytest
 
 from vigateway.safety import StopConfig
 from vigateway.safety.supervisor import (
+    COMFORTABLE_STOP,
+    DEFAULT_CAUSES,
+    EMERGENCY_STOP,
     Motion,
     Phase,
+    StopProfile,
     StopReason,
     Supervisor,
     SupervisorConfig,
@@ -19,9 +23,9 @@ MOVING = Motion(velocity_mps=10.0, accel_mps2=0.5, steer_rad=0.05)
 STILL = Motion()
 
 
-def tick(sup: Supervisor, t_ms: float, motion: Motion = MOVING, **kw: bool) -> Phase:
+def tick(sup: Supervisor, t_ms: float, motion: Motion = MOVING, **kw: object) -> Phase:
     args = {"stale_reports": False, "reports_seen": True, "bus_ok": True} | kw
-    return sup.tick(T0 + round(t_ms * MS), motion, **args)
+    return sup.tick(T0 + round(t_ms * MS), motion, **args)  # type: ignore[arg-type]
 
 
 def fresh(sup: Supervisor, start_ms: float, n: int, every_ms: float = 20) -> float:
@@ -166,22 +170,91 @@ def test_a_shutdown_stop_never_resumes(sup: Supervisor) -> None:
     assert tick(sup, last) is not Phase.ACTIVE
 
 
-def test_a_second_stop_keeps_the_first_plan(sup: Supervisor) -> None:
+def test_a_second_stop_of_the_same_profile_keeps_the_first_plan_and_reason(
+    sup: Supervisor,
+) -> None:
     sup.command(T0)
     sup.stop(StopReason.VIOLATION, T0, MOVING)
     plan = sup.stop_plan
     sup.stop(StopReason.BUS_ERROR, T0 + 50 * MS, STILL)
     assert sup.stop_plan is plan
-    assert sup.reason is StopReason.BUS_ERROR
+    assert sup.reason is StopReason.VIOLATION  # the first cause of the stop is the one named
     assert sup.transitions == 2  # waiting -> active -> stopping
 
 
+def test_the_anchors_profiles_are_the_defaults() -> None:
+    # Autoware's MRM operators: comfortable -1.0 m/s^2 at 0.3 m/s^3, emergency -2.5 at 1.5.
+    assert StopConfig(decel_mps2=1.0, jerk_mps3=0.3, hold_accel_mps2=1.0) == COMFORTABLE_STOP
+    assert StopConfig(decel_mps2=2.5, jerk_mps3=1.5, hold_accel_mps2=1.0) == EMERGENCY_STOP
+    gentle = {r for r, p in DEFAULT_CAUSES.items() if p is StopProfile.COMFORTABLE}
+    assert gentle == {"disengage_request", "actuator_unresponsive", "speed_mismatch"}
+    assert set(DEFAULT_CAUSES) == set(StopReason)
+
+
+def test_each_cause_stops_with_its_profile(sup: Supervisor) -> None:
+    sup.command(T0)
+    sup.stop(StopReason.DISENGAGE_REQUEST, T0, MOVING)
+    assert sup.profile == COMFORTABLE_STOP
+    gentle = sup.stop_plan
+    assert gentle is not None
+    # A harder cause plans the stop again, from the motion now, and is the reason from then on.
+    sup.stop(StopReason.STEERING_UNRESPONSIVE, T0 + 100 * MS, MOVING)
+    assert sup.profile == EMERGENCY_STOP
+    assert sup.reason is StopReason.STEERING_UNRESPONSIVE
+    hard = sup.stop_plan
+    assert hard is not None
+    assert hard.start_ns == T0 + 100 * MS
+    assert hard.duration_s < gentle.duration_s
+    # A gentler cause after it changes nothing.
+    sup.stop(StopReason.ACTUATOR_UNRESPONSIVE, T0 + 200 * MS, MOVING)
+    assert sup.stop_plan is hard
+    assert sup.reason is StopReason.STEERING_UNRESPONSIVE
+    assert sup.profile == EMERGENCY_STOP
+
+
+def test_a_final_reason_takes_the_place_of_a_harder_one() -> None:
+    causes = DEFAULT_CAUSES | {StopReason.SHUTDOWN: StopProfile.COMFORTABLE}
+    sup = Supervisor(SupervisorConfig(causes=causes), T0)
+    sup.command(T0)
+    sup.stop(StopReason.STALE_COMMANDS, T0, MOVING)
+    plan = sup.stop_plan
+    sup.stop(StopReason.SHUTDOWN, T0 + 10 * MS, MOVING)
+    assert sup.reason is StopReason.SHUTDOWN  # never resumes
+    assert sup.stop_plan is plan  # and stops as hard as before
+    assert sup.profile == EMERGENCY_STOP
+
+
+def test_a_harder_cause_at_standstill_keeps_the_hold() -> None:
+    sup = Supervisor(SupervisorConfig(), T0)
+    sup.command(T0)
+    sup.stop(StopReason.DISENGAGE_REQUEST, T0, STILL)
+    assert tick(sup, 10, STILL) is Phase.HOLDING
+    plan = sup.stop_plan
+    sup.stop(StopReason.EMERGENCY, T0 + 20 * MS, STILL)
+    assert sup.stop_plan is plan
+    assert sup.reason is StopReason.EMERGENCY
+    assert sup.profile == EMERGENCY_STOP
+
+
+def test_a_cause_with_no_profile_stops_as_an_emergency() -> None:
+    sup = Supervisor(SupervisorConfig(causes={}), T0)
+    assert sup.profile is None
+    sup.stop(StopReason.DISENGAGE_REQUEST, T0, MOVING)
+    assert sup.profile == EMERGENCY_STOP
+
+
 def test_the_stop_follows_its_config() -> None:
-    cfg = SupervisorConfig(stop=StopConfig(decel_mps2=1.0, jerk_mps3=1.0, hold_accel_mps2=0.5))
+    hold = StopConfig(decel_mps2=1.0, jerk_mps3=1.0, hold_accel_mps2=0.5)
+    cfg = SupervisorConfig(profiles={StopProfile.COMFORTABLE: hold, StopProfile.EMERGENCY: hold})
     sup = Supervisor(cfg, T0)
     sup.command(T0)
     sup.stop(StopReason.VIOLATION, T0, Motion(velocity_mps=5.0))
     assert sup.stop_command(T0 + 60_000 * MS).accel_mps2 == -0.5
+
+
+def test_both_profiles_must_be_given() -> None:
+    with pytest.raises(ValueError, match="profiles"):
+        SupervisorConfig(profiles={StopProfile.EMERGENCY: EMERGENCY_STOP})
 
 
 @pytest.mark.parametrize(
@@ -266,15 +339,18 @@ def test_a_vehicle_fault_is_critical(sup: Supervisor) -> None:
     assert StopReason.VEHICLE_FAULT in sup.critical
 
 
+EMERGENCY = frozenset({StopReason.EMERGENCY})
+
+
 def test_an_emergency_request_stops_and_holds_while_it_lasts(sup: Supervisor) -> None:
     sup.command(T0)
-    assert tick(sup, 10, emergency=True) is Phase.STOPPING
+    assert tick(sup, 10, held=EMERGENCY) is Phase.STOPPING
     assert sup.reason is StopReason.EMERGENCY
     assert StopReason.EMERGENCY in sup.critical
     sup.engage()
     last = fresh(sup, 20, 10)
     # Fresh commands and an engage do not lift it while the stack still asks.
-    assert tick(sup, last, STILL, emergency=True) in (Phase.STOPPING, Phase.HOLDING)
+    assert tick(sup, last, STILL, held=EMERGENCY) in (Phase.STOPPING, Phase.HOLDING)
     assert sup.reason is StopReason.EMERGENCY
     last = fresh(sup, last + 20, 3)
     assert tick(sup, last, STILL) is Phase.ACTIVE  # asked no more: the resume rule

@@ -61,7 +61,7 @@ def test_a_condition_present_never_lets_the_car_be_driven(steps: list, speed: fl
                 bus_ok=not flags["bus_down"],
                 foreign_sender=flags["foreign_sender"],
                 vehicle_fault=flags["vehicle_fault"],
-                emergency=flags["emergency"],
+                held=frozenset({StopReason.EMERGENCY}) if flags["emergency"] else frozenset(),
             )
             if any(flags.values()):
                 assert phase in (Phase.STOPPING, Phase.HOLDING)

@@ -62,6 +62,15 @@ def _run(args: argparse.Namespace) -> int:
             mine = getattr(config.platform, key) is not None
             where = "config" if mine else "the mapping's default: set platform." + key
             out.write(f"{key}: {getattr(geometry, key):g} ({where})\n")
+        radius = geometry.wheel_radius_m
+        wheels = any(platform.measures(f"extra.wheel_speed_{w}_radps") for w in ("fl", "fr"))
+        if radius is None:
+            what = "not known: set platform.wheel_radius_m to compare the wheel speeds"
+            out.write(f"wheel_radius_m: {what}\n" if wheels else "")
+        else:
+            where = "config" if config.platform.wheel_radius_m is not None else "the mapping's"
+            compared = "compared with the speed" if wheels else "no wheel speeds reported"
+            out.write(f"wheel_radius_m: {radius:g} ({where}; wheel speeds {compared})\n")
         for codec in platform.mapping.tx:
             out.write(f"  sends    {_describe(codec)}\n")
         for codec in platform.mapping.rx:

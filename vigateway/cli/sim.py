@@ -72,6 +72,9 @@ def add_subparser(
     parser.add_argument(
         "--steering-unresponsive", action="store_true", help="the steering ignores its commands"
     )
+    parser.add_argument(
+        "--speed-mismatch", action="store_true", help="the wheel speeds read twice the speed"
+    )
     parser.set_defaults(func=_run)
 
 
@@ -109,6 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     ecu.model.driver_override = args.driver_override
     ecu.model.unresponsive = args.unresponsive or config.sim.unresponsive
     ecu.model.steering_unresponsive = args.steering_unresponsive or config.sim.steering_unresponsive
+    ecu.model.speed_mismatch = args.speed_mismatch or config.sim.speed_mismatch
     settings = bus_settings(args, config_bus(config))
     bus = open_bus(settings)
     banner = (

@@ -2,7 +2,8 @@
 
 Inbound (stack -> gateway): ``ackermann_control_command``, ``vehicle_control_command``,
 ``raw_control_command``, ``high_level_control_command``, ``vehicle_state_command``,
-``mode_change_request``, ``subscribe``. Outbound (gateway -> stack): ``vehicle_odometry``,
+``mode_change_request``, ``emergency_request``, ``emergency_clear``, ``emergency_heartbeat``,
+``subscribe``. Outbound (gateway -> stack): ``vehicle_odometry``,
 ``vehicle_state_report``, ``platform_report``, ``safety_report``, ``status`` and ``error``.
 Field names and values are those of :mod:`vigateway.messages`; every field has a default, so
 ``{"type": "vehicle_state_command", "gear": 3}`` is a whole message. Floats must be finite (and
@@ -35,7 +36,7 @@ class Subscribe:
     """Receive reports and status at the sender's address (renewed by any datagram)."""
 
 
-Inbound = m.ControlCommand | m.VehicleStateCommand | m.ModeChangeRequest | Subscribe
+Inbound = m.ControlCommand | m.VehicleStateCommand | m.ModeChangeRequest | m.Emergency | Subscribe
 """What the link decodes a datagram into: the message model's values, or a subscription."""
 
 KINDS: dict[type, str] = {
@@ -45,6 +46,9 @@ KINDS: dict[type, str] = {
     m.HighLevelControlCommand: "high_level_control_command",
     m.VehicleStateCommand: "vehicle_state_command",
     m.ModeChangeRequest: "mode_change_request",
+    m.EmergencyRequest: "emergency_request",
+    m.EmergencyClear: "emergency_clear",
+    m.EmergencyHeartbeat: "emergency_heartbeat",
     Subscribe: "subscribe",
 }
 """Each message's ``type`` on the link."""

@@ -40,12 +40,13 @@ from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from vigateway.config import LinkSection
 from vigateway.errors import LinkError, RefusalError
 from vigateway.link import protocol
 from vigateway.link.auth import HEADER_BYTES, Verifier, is_signed
+from vigateway.messages import EMERGENCY_MESSAGES, Emergency
 from vigateway.safety.intake import Message, Rejected
 from vigateway.safety.rate import TokenBucket
 
@@ -66,6 +67,15 @@ class Transport(Protocol):
     def close(self) -> None:
         """Close it."""
         ...  # pragma: no cover - a protocol
+
+
+class Origin(NamedTuple):
+    """Where a datagram came from and when (monotonic ns)."""
+
+    addr: Address
+    json: bool
+    arrived_ns: int
+    transport: Transport
 
 
 @dataclass(slots=True)
@@ -106,7 +116,7 @@ class LinkServer:
     """Set: only signed datagrams are accepted (see :mod:`vigateway.link.auth`)."""
     clock: Callable[[], int] = time.monotonic_ns
     """The monotonic clock arrivals are stamped with (the gateway's)."""
-    screen: Callable[[Message, int], Rejected | bool] = lambda _message, _now_ns: False
+    screen: Callable[[Message | Emergency, int], Rejected | bool] = lambda _message, _now_ns: False
     """The gateway's word before a message is queued: True, done already (nothing to act on);
     a refusal (its budget for all senders is spent); False, queue it."""
 
@@ -188,25 +198,26 @@ class LinkServer:
         sender.transport = transport
         if isinstance(message, protocol.Subscribe):
             return self._subscribe(addr, sender, now_ns)
-        return self._queue(Received(message, addr, json, now_ns, transport))
+        return self._queue(message, Origin(addr, json, now_ns, transport))
 
-    def _queue(self, item: Received) -> None:
+    def _queue(self, message: Message | Emergency, at: Origin) -> None:
         """Hand a good message to the safety task, as the gateway's screen says."""
-        screened = self.screen(item.message, item.arrived_ns)
+        screened = self.screen(message, at.arrived_ns)
         if screened is True:  # taken: nothing to act on (every datagram is accounted for)
             self.counts["accepted"] += 1
             return None
         if screened is not False:
             code, reason = str(screened.code), screened.reason
         else:
+            assert not isinstance(message, EMERGENCY_MESSAGES)  # noqa: S101 (the screen's)
             try:
-                self.queue.put_nowait(item)
+                self.queue.put_nowait(Received(message, *at))
             except asyncio.QueueFull:
                 code, reason = "busy", "the gateway is behind"
             else:
                 self.counts["accepted"] += 1
                 return None
-        return self.reject(item.addr, item.transport, item.json, code, reason)
+        return self.reject(at.addr, at.transport, at.json, code, reason)
 
     def _refusal(
         self,

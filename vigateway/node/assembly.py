@@ -48,6 +48,7 @@ def _simulated(platform: DbcPlatform, config: Config) -> SimEcu:
     ecu = SimEcu(platform.mapping)
     ecu.model.unresponsive = config.sim.unresponsive
     ecu.model.steering_unresponsive = config.sim.steering_unresponsive
+    ecu.model.speed_mismatch = config.sim.speed_mismatch
     return ecu
 
 

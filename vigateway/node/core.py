@@ -29,8 +29,13 @@ import structlog
 from vigateway.config import Config
 from vigateway.errors import ConfigError
 from vigateway.messages import (
+    EMERGENCY_MESSAGES,
     AckermannControlCommand,
     ControlCommand,
+    Emergency,
+    EmergencyClear,
+    EmergencyHeartbeat,
+    EmergencyRequest,
     Mode,
     ModeChangeRequest,
     VehicleControlCommand,
@@ -38,14 +43,22 @@ from vigateway.messages import (
     ViFeature,
 )
 from vigateway.platforms.interface import PlatformInterface, PlatformStatus
-from vigateway.safety import DbwState, SafetyStateMachine, StopConfig
+from vigateway.safety import DbwState, SafetyStateMachine
+from vigateway.safety.emergency import EmergencyConfig, EmergencyLatch
 from vigateway.safety.envelope import Envelope, EnvelopeConfig, Limited, Measured
 from vigateway.safety.filters import Derivative
 from vigateway.safety.intake import Intake, IntakeConfig, Message, RejectCode, Rejected
 from vigateway.safety.plausibility import Observed, PlausibilityMonitor
 from vigateway.safety.rate import TokenBucket
 from vigateway.safety.state_machine import Finding
-from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor, SupervisorConfig
+from vigateway.safety.supervisor import (
+    DEFAULT_CAUSES,
+    Motion,
+    Phase,
+    StopReason,
+    Supervisor,
+    SupervisorConfig,
+)
 
 if TYPE_CHECKING:  # the frames' type only: the core never touches a bus
     from can import Message as Frame
@@ -53,6 +66,8 @@ if TYPE_CHECKING:  # the frames' type only: the core never touches a bus
 _ACCEL_ESTIMATE_HZ = 2.0
 """The corner of the measured speed's derivative: the acceleration the envelope starts from."""
 _STOPPED = frozenset({Phase.STOPPING, Phase.HOLDING})
+_WHEELS = tuple(f"wheel_speed_{w}_radps" for w in ("fl", "fr", "rl", "rr"))
+"""The wheel speeds a platform reports among its extras (rad/s)."""
 _COUNTED = frozenset({RejectCode.OLD_DATA, RejectCode.OUT_OF_ORDER, RejectCode.FUTURE_STAMP})
 
 
@@ -99,8 +114,6 @@ class Reports(Protocol):
 class Ticks(Protocol):
     """What the core asks of the watchdog (:class:`~vigateway.node.watchdog.Watchdog`)."""
 
-    emergency: bool
-    """The stack asks for an emergency stop."""
     implausible: frozenset[StopReason]
     """What the plausibility monitor finds now."""
 
@@ -114,14 +127,15 @@ class Ticks(Protocol):
 
 
 def supervisor_config(config: Config) -> SupervisorConfig:
-    """The supervisor's settings from ``[watchdog]``."""
+    """The supervisor's settings from ``[watchdog]`` and ``[stop]``."""
     wd = config.watchdog
     return SupervisorConfig(
         command_timeout_ms=wd.command_timeout_ms,
         resume_cycles=wd.resume_cycles,
         resume_requires_engage=wd.resume_requires_engage,
         startup_timeout_ms=wd.startup_timeout_ms,
-        stop=StopConfig(wd.stop_decel_mps2, wd.stop_jerk_mps3, wd.hold_accel_mps2),
+        profiles=config.stop.profiles(),
+        causes=DEFAULT_CAUSES | config.stop.causes,
         disengage_after_ms=wd.disengage_after_ms,
     )
 
@@ -193,6 +207,9 @@ class NodeCore:
         self.features = self.intake.config.features
         self.envelope = Envelope(envelope_config(config, platform))
         self.monitor = PlausibilityMonitor(config.plausibility)
+        heartbeat_ms = config.emergency.heartbeat_timeout_ms
+        self.latch = EmergencyLatch(EmergencyConfig(heartbeat_ms), start_ns)
+        """The emergency stop that holds until an explicit clear (the watchdog reads it)."""
         self._accel_now: float | None = None
         """The acceleration measured from the reported speed, as of the last cycle."""
         self.budgets = intake_budgets(config.node.max_intake_hz, start_ns)
@@ -219,21 +236,33 @@ class NodeCore:
     # --- admission -----------------------------------------------------------------------------
 
     def admit(
-        self, message: Message, arrived_ns: int, *, clock_offset_ns: int | None = None
+        self, message: Message | Emergency, arrived_ns: int, *, clock_offset_ns: int | None = None
     ) -> Rejected | None:
         """A command of any link, screened, through the intake and acted on; why not, if not."""
         screened = self.screen(message, arrived_ns)
         if screened is False:
+            assert not isinstance(message, EMERGENCY_MESSAGES)  # noqa: S101 (the screen's)
             return self.intake_pass(message, arrived_ns, clock_offset_ns=clock_offset_ns)
         return None if screened is True else screened
 
-    def screen(self, message: Message, now_ns: int) -> Rejected | bool:
+    def screen(self, message: Message | Emergency, now_ns: int) -> Rejected | bool:
         """Before the intake: True when done already, a refusal, or False: to the intake.
 
-        A mode request that changes nothing is done at no cost; the rest come within the
-        intake's budget (``node.max_intake_hz``, every sender and link together, control
-        commands and requests each their own), else they are refused ``busy``.
+        The emergency stop's messages are done here, whatever the budget; a mode request that
+        changes nothing is done at no cost; the rest come within the intake's budget
+        (``node.max_intake_hz``, every sender and link together, control commands and requests
+        each their own), else they are refused ``busy``.
         """
+        match message:
+            case EmergencyRequest():
+                self.emergency(message.emergency, now_ns)
+                return True
+            case EmergencyClear():
+                return self.clear_emergency(now_ns) or True
+            case EmergencyHeartbeat():
+                self.latch.heartbeat(now_ns)
+                self.counts["emergency_heartbeats"] += 1
+                return True
         if isinstance(message, ModeChangeRequest) and self._unchanged(message.mode):
             self.counts["mode_change_repeated"] += 1
             return True
@@ -330,18 +359,40 @@ class NodeCore:
             self.reports.publish_status()
 
     def emergency(self, on: bool, now_ns: int) -> None:
-        """The stack's emergency request: the watchdog stops the car while it lasts.
+        """The stack's or an operator's emergency request: the stop holds until a clear.
 
         A request ticks the watchdog at once: the stop starts (and its first frame goes out)
-        even if the request ends before the next tick.
+        even if the request ends before the next tick. Its end only allows a clear.
         """
         assert self.watchdog is not None  # noqa: S101 (attached before the first message)
-        if on != self.watchdog.emergency:
-            self.watchdog.emergency = on
-            self.counts["emergency_requests" if on else "emergency_cleared"] += 1
-            (self.log.warning if on else self.log.info)("emergency_request", on=on)
-            if on:
-                self.watchdog.tick(now_ns)
+        was = self.latch.asked
+        if self.latch.request(on):
+            self.counts["emergency_requests"] += 1
+            self.log.warning("emergency_request", on=True, action="safe stop, held until cleared")
+            self.watchdog.tick(now_ns)
+        elif was and not on:
+            self.counts["emergency_request_ended"] += 1
+            self.log.info("emergency_request", on=False, action="held until cleared")
+
+    def clear_emergency(self, now_ns: int) -> Rejected | None:
+        """The explicit clear of a held emergency stop; why not, if it may not clear yet.
+
+        Cleared, the stop ends by the resume rule (fresh commands and an engage).
+        """
+        assert self.watchdog is not None  # noqa: S101 (attached before the first message)
+        assert self.reports is not None  # noqa: S101
+        held = self.latch.latched(now_ns)
+        refused = self.latch.clear(now_ns)
+        if refused is not None:
+            self.counts["emergency_clear_refused"] += 1
+            self.log.warning("emergency_clear_refused", why=str(refused))
+            return Rejected(RejectCode.EMERGENCY_HELD, str(refused))
+        if held:
+            self.counts["emergency_cleared"] += 1
+            self.log.warning("emergency_cleared", was=sorted(str(r) for r in held))
+            self.watchdog.tick(now_ns)
+            self.reports.publish_status()
+        return None
 
     # --- the TX decision ---------------------------------------------------------------------
 
@@ -396,6 +447,7 @@ class NodeCore:
             report_ns=stamped.received_ns if stamped is not None else None,
             accel_mps2=self._accel_now,
             steer_rad=odometry.front_wheel_angle_rad if self._steer_measured[0] else None,
+            wheel_speed_mps=self._wheel_speed(),
         )
         engaged = self.platform.dbw_state is DbwState.ENABLED
         found = frozenset(StopReason(f) for f in self.monitor.step(now_ns, seen, engaged=engaged))
@@ -415,6 +467,15 @@ class NodeCore:
             )
         if new:
             self.watchdog.tick(now_ns)
+
+    def _wheel_speed(self) -> float | None:
+        """The wheels' mean speed in m/s, where the vehicle reports them and the radius is known."""
+        radius, extras = self.platform.wheel_radius_m, self.platform.extras
+        if radius is None or extras is None:
+            return None
+        values = extras.value.values
+        wheels = [abs(values[k]) for k in _WHEELS if k in values and math.isfinite(values[k])]
+        return sum(wheels) / len(wheels) * radius if wheels else None
 
     def _enveloped(self, control: ControlCommand, now_ns: int) -> ControlCommand:
         """The command through the dynamics envelope, at the vehicle's measured state."""

@@ -27,7 +27,7 @@ from vigateway.config import Config
 from vigateway.errors import BusError, ConfigError, LinkError
 from vigateway.link.auth import Verifier, load_key
 from vigateway.link.server import LinkServer, Received
-from vigateway.messages import NS_PER_MS
+from vigateway.messages import NS_PER_MS, Emergency
 from vigateway.node.busguard import BusGuard
 from vigateway.node.core import NodeCore
 from vigateway.node.handback import HandBack
@@ -85,7 +85,7 @@ class Gateway:
         self.watchdog = Watchdog(
             supervisor=self.supervisor, platform=platform, guard=self.guard,
             reporter=self.reporter, schedule=self.schedule, notify=notify or SdNotify({}),
-            clock=clock, motion=lambda: core.sent_motion,
+            clock=clock, motion=lambda: core.sent_motion, latched=core.latch.latched,
         )  # fmt: skip
         core.attach(guard=self.guard, reports=self.reporter, watchdog=self.watchdog)
         self.status = self.reporter.status  # what the gateway is doing, for the link and logs
@@ -222,7 +222,7 @@ class Gateway:
         if result is not None:
             self.link.reject(item.addr, item.transport, item.json, str(result.code), result.reason)
 
-    def admit(self, message: Message, arrived_ns: int) -> Rejected | None:
+    def admit(self, message: Message | Emergency, arrived_ns: int) -> Rejected | None:
         """A command of the ROS 2 link (screened here): acted on, or why not."""
         return self.core.admit(message, arrived_ns, clock_offset_ns=self._offset())
 

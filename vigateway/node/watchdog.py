@@ -39,6 +39,7 @@ class Watchdog:
         notify: SdNotify,
         clock: Callable[[], int],
         motion: Callable[[], Motion],
+        latched: Callable[[int], frozenset[StopReason]] = lambda _now_ns: frozenset(),
     ) -> None:
         self.supervisor = supervisor
         self.platform = platform
@@ -48,13 +49,14 @@ class Watchdog:
         self.notify = notify
         self.clock = clock
         self.motion = motion
+        self.latched = latched
+        """What holds the car stopped until a clear (the emergency latch), at a time."""
+        self._held: frozenset[StopReason] = frozenset()
         self.log = structlog.get_logger("vigateway")
         self.phase = Phase.WAITING
         """The phase acted on (the supervisor's, as of the last tick)."""
         self._ready = False
         self._pinged_ns: int | None = None
-        self.emergency = False
-        """The stack asks for an emergency stop (set by the link it came over)."""
         self.implausible: frozenset[StopReason] = frozenset()
         """What the plausibility monitor finds now (set by the node core each TX cycle)."""
 
@@ -62,6 +64,10 @@ class Watchdog:
         """The state of things to the supervisor; the phase to act on."""
         platform, s = self.platform, self.supervisor
         stale = platform.stale_reports(now_ns)
+        held = self.latched(now_ns)
+        for cause in sorted(held - self._held):
+            self.log.error("emergency_held", cause=str(cause), action="safe stop until cleared")
+        self._held = held
         phase = s.tick(
             now_ns,
             self.motion(),
@@ -70,8 +76,7 @@ class Watchdog:
             bus_ok=self.guard.ok(now_ns),
             foreign_sender=self.guard.foreign(now_ns),
             vehicle_fault=bool(platform.vehicle_faults()),
-            emergency=self.emergency,
-            implausible=self.implausible,
+            held=self.implausible | held,
         )
         if phase is not self.phase:
             level = self.log.warning if phase in (Phase.STOPPING, Phase.HOLDING) else self.log.info

@@ -224,6 +224,11 @@ class DbcPlatform(PlatformInterface):
         """The wheelbase the mapping gives."""
         return self.mapping.platform.wheelbase_m
 
+    @property
+    def wheel_radius_m(self) -> float | None:
+        """The rolling radius the mapping gives (None: not given)."""
+        return self.mapping.platform.wheel_radius_m
+
     def measures(self, target: str) -> bool:
         """Whether the mapping reads ``target`` from a report."""
         return target in self._targets

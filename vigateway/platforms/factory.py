@@ -28,11 +28,14 @@ def build_platform(config: Config, send: FrameSender, dbc: str | None = None) ->
     except ConfigError as err:
         raise ConfigError(err.reason, path=where, key="platform.name") from err
     extra: dict[str, object] = {}
-    if settings.wheelbase_m is not None or settings.steering_ratio is not None:
+    geometry = Geometry(
+        wheelbase_m=settings.wheelbase_m,
+        steering_ratio=settings.steering_ratio,
+        wheel_radius_m=settings.wheel_radius_m,
+    )
+    if geometry != Geometry():
         # Only then: a third-party platform's create() need not know the keyword otherwise.
-        extra["geometry"] = Geometry(
-            wheelbase_m=settings.wheelbase_m, steering_ratio=settings.steering_ratio
-        )
+        extra["geometry"] = geometry
     try:
         platform = cls.create(
             send,

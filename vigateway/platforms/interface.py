@@ -90,6 +90,11 @@ class PlatformInterface(ABC):
         """The vehicle's wheelbase, for curvature commands (override with the real one)."""
         return DEFAULT_WHEELBASE_M
 
+    @property
+    def wheel_radius_m(self) -> float | None:
+        """The tyres' rolling radius, if known: the wheel speeds are then a second speed."""
+        return None
+
     def measures(self, target: str) -> bool:
         """Whether the vehicle reports ``target`` (``odometry.front_wheel_angle_rad``, ...).
 

@@ -88,6 +88,8 @@ class RejectCode(StrEnum):
     SAFETY_VIOLATION = "safety_violation"
     BUSY = "busy"
     """Not the intake's: the gateway's budget for all senders together was spent."""
+    EMERGENCY_HELD = "emergency_held"
+    """Not the intake's: a clear of the emergency stop that may not clear it yet."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -21,10 +21,15 @@ Besides:
   asked (after the rate limits) for ``steer_ms``;
 - ``implausible_report``: the reported speed changes faster than any car can, past
   ``max_report_accel_mps2`` over at least ``report_window_ms`` (a jump, not a fast stop).
+- ``speed_mismatch``: the vehicle's speed and its wheels' (where the platform reports both and
+  the wheel radius is known) differ by more than ``speed_mismatch_mps`` for
+  ``speed_mismatch_ms``, in magnitude (a speed without sign is compared as it is).
 
 Directions follow the travel: in reverse the asked and achieved accelerations are both turned
 round. The monitor watches only while the vehicle is engaged by wire (it obeys no one else
-otherwise); a finding lasts as long as its condition and clears with it. Pure: the times come
+otherwise), but for the two about the reports themselves (``implausible_report``,
+``speed_mismatch``), which hold engaged or not; a finding lasts as long as its condition and
+clears with it. Pure: the times come
 in as arguments.
 """
 
@@ -44,6 +49,7 @@ class Implausible(StrEnum):
     BRAKE_UNRESPONSIVE = "brake_unresponsive"
     STEERING_UNRESPONSIVE = "steering_unresponsive"
     IMPLAUSIBLE_REPORT = "implausible_report"
+    SPEED_MISMATCH = "speed_mismatch"
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,6 +67,8 @@ class PlausibilityConfig:
     steer_ms: float = 1000
     max_report_accel_mps2: float = 15.0
     report_window_ms: float = 100
+    speed_mismatch_mps: float = 1.0
+    speed_mismatch_ms: float = 500
 
     def __post_init__(self) -> None:
         for name in self.__slots__:
@@ -77,7 +85,9 @@ class Observed:
     ``asked_speed_mps``: the target speed the command carries, if it carries one; ``speed_mps``
     and ``report_ns``: the latest reported speed and when it was received (None before the
     first report); ``accel_mps2``: the acceleration measured from it (filtered), None until
-    known; ``steer_rad``: the reported tire angle, None where the vehicle reports none.
+    known; ``steer_rad``: the reported tire angle, None where the vehicle reports none;
+    ``wheel_speed_mps``: the wheels' speed (their mean, times the radius), None where the vehicle
+    reports none or the radius is not known.
     """
 
     asked_accel_mps2: float
@@ -87,6 +97,7 @@ class Observed:
     report_ns: int | None
     accel_mps2: float | None
     steer_rad: float | None
+    wheel_speed_mps: float | None = None
 
 
 class _Lasting:
@@ -120,10 +131,12 @@ class PlausibilityMonitor:
         self._start_ns = config.start_ms * NS_PER_MS
         self._steer_ns = config.steer_ms * NS_PER_MS
         self._window_ns = config.report_window_ms * NS_PER_MS
+        self._mismatch_ns = config.speed_mismatch_ms * NS_PER_MS
         self._actuator = _Lasting()
         self._start = _Lasting()
         self._brake = _Lasting()
         self._steer = _Lasting()
+        self._mismatch = _Lasting()
         self._reference: tuple[int, float] | None = None
         """A report at least a window old: the implausible jump is measured from it."""
         self._jumped = False
@@ -133,6 +146,8 @@ class PlausibilityMonitor:
         found: set[Implausible] = set()
         if self._report_jumped(seen):
             found.add(Implausible.IMPLAUSIBLE_REPORT)
+        if self._speeds_disagree(now_ns, seen):
+            found.add(Implausible.SPEED_MISMATCH)
         if not engaged or seen.speed_mps is None:
             for lasting in (self._actuator, self._start, self._brake, self._steer):
                 lasting.reset()
@@ -166,6 +181,16 @@ class PlausibilityMonitor:
             if self._steer.holds(off, now_ns, self._steer_ns):
                 found.add(Implausible.STEERING_UNRESPONSIVE)
         return frozenset(found)
+
+    def _speeds_disagree(self, now_ns: int, seen: Observed) -> bool:
+        """Whether the two speed sources have differed past the limit for its time."""
+        speed, wheels = seen.speed_mps, seen.wheel_speed_mps
+        apart = (
+            speed is not None
+            and wheels is not None
+            and abs(abs(speed) - abs(wheels)) > self.config.speed_mismatch_mps
+        )
+        return self._mismatch.holds(apart, now_ns, self._mismatch_ns)
 
     def _report_jumped(self, seen: Observed) -> bool:
         """Whether the reported speed changed faster than physics since the reference report."""

@@ -100,7 +100,9 @@ class StopReason(StrEnum):
     """The vehicle reports a fault of its DBW system, or a driver taking over (the platform
     has disengaged it)."""
     EMERGENCY = "emergency_request"
-    """The stack asked for an emergency stop; the car stays stopped while it asks."""
+    """The stack or an operator asked for an emergency stop: held until an explicit clear."""
+    HEARTBEAT_LOST = "emergency_heartbeat_lost"
+    """The external emergency heartbeat fell silent: held until an explicit clear."""
     ACTUATOR_UNRESPONSIVE = "actuator_unresponsive"
     """Asked to accelerate (or to move off), the vehicle does not (the plausibility monitor)."""
     BRAKE_UNRESPONSIVE = "brake_unresponsive"
@@ -109,6 +111,8 @@ class StopReason(StrEnum):
     """The reported tire angle stays away from the one asked."""
     IMPLAUSIBLE_REPORT = "implausible_report"
     """The reported speed changes faster than any car can."""
+    SPEED_MISMATCH = "speed_mismatch"
+    """The vehicle's two speed sources (its speed and its wheels') disagree."""
     VIOLATION = "safety_violation"
     DISENGAGE_REQUEST = "disengage_request"
     """The stack asked to disengage a moving car: stopped, then disengaged at standstill."""
@@ -121,6 +125,31 @@ FINAL = frozenset({StopReason.SHUTDOWN, StopReason.GATEWAY_ERROR})
 """Stops that never resume: the gateway is ending."""
 
 
+class StopProfile(StrEnum):
+    """How hard a stop brakes: the two of Autoware's minimum-risk manoeuvres."""
+
+    COMFORTABLE = "comfortable"
+    EMERGENCY = "emergency"
+
+
+COMFORTABLE_STOP = StopConfig(decel_mps2=1.0, jerk_mps3=0.3, hold_accel_mps2=1.0)
+"""Autoware's comfortable stop operator: -1.0 m/s^2 at 0.3 m/s^3."""
+EMERGENCY_STOP = StopConfig(decel_mps2=2.5, jerk_mps3=1.5, hold_accel_mps2=1.0)
+"""Autoware's emergency stop operator: -2.5 m/s^2 at 1.5 m/s^3."""
+
+_GENTLE = frozenset(
+    {
+        StopReason.DISENGAGE_REQUEST,  # nothing is wrong: the stack hands the car back
+        StopReason.ACTUATOR_UNRESPONSIVE,  # the car does not speed up; the brake may be sound
+        StopReason.SPEED_MISMATCH,  # one speed source is wrong; control is intact
+    }
+)
+DEFAULT_CAUSES: dict[StopReason, StopProfile] = {
+    r: StopProfile.COMFORTABLE if r in _GENTLE else StopProfile.EMERGENCY for r in StopReason
+}
+"""Which profile each cause stops with (the reasons are argued in docs/behaviour.md)."""
+
+
 @dataclass(frozen=True, slots=True)
 class SupervisorConfig:
     """The watchdog's settings."""
@@ -129,7 +158,14 @@ class SupervisorConfig:
     resume_cycles: int = 10
     resume_requires_engage: bool = True
     startup_timeout_ms: float = 5000
-    stop: StopConfig = field(default_factory=StopConfig)
+    profiles: dict[StopProfile, StopConfig] = field(
+        default_factory=lambda: {
+            StopProfile.COMFORTABLE: COMFORTABLE_STOP,
+            StopProfile.EMERGENCY: EMERGENCY_STOP,
+        }
+    )
+    causes: dict[StopReason, StopProfile] = field(default_factory=lambda: dict(DEFAULT_CAUSES))
+    """A cause not listed stops with the emergency profile."""
     disengage_after_ms: float = 5000
     """A stop still not at measured standstill this long after its plan ended: hand back."""
 
@@ -141,6 +177,18 @@ class SupervisorConfig:
         if self.resume_cycles < 1:
             msg = f"SupervisorConfig.resume_cycles must be >= 1, got {self.resume_cycles!r}"
             raise ValueError(msg)
+        if set(self.profiles) != set(StopProfile):
+            msg = f"SupervisorConfig.profiles must give each of {[str(p) for p in StopProfile]}"
+            raise ValueError(msg)
+
+    def profile(self, reason: StopReason) -> StopConfig:
+        """The stop profile a cause stops with."""
+        return self.profiles[self.causes.get(reason, StopProfile.EMERGENCY)]
+
+
+def _harder(a: StopConfig, b: StopConfig) -> bool:
+    """Whether profile ``a`` stops the car sooner than ``b`` (more deceleration, then jerk)."""
+    return (a.decel_mps2, a.jerk_mps3) > (b.decel_mps2, b.jerk_mps3)
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,6 +212,7 @@ class Supervisor:
         self._phase = Phase.WAITING
         self._reason: StopReason | None = None
         self._stop_plan: SmoothStop | None = None
+        self._profile = config.profile(StopReason.EMERGENCY)
         self._last_command_ns: int | None = None
         self._fresh = 0
         self._engaged_since_stop = False
@@ -224,20 +273,36 @@ class Supervisor:
         self._engaged_since_stop = False
 
     def stop(self, reason: StopReason, now_ns: int, motion: Motion) -> None:
-        """Start a safe stop (a stop already under way goes on, with the newer reason)."""
-        if self._phase not in (Phase.STOPPING, Phase.HOLDING):
+        """Start a safe stop with the profile of its cause.
+
+        A stop under way goes on; a cause with a harder profile plans it again from the motion
+        now (the reason becomes that cause), a cause with the same or a gentler profile changes
+        nothing but a final reason (shutdown, a failed task), which always takes its place.
+        """
+        profile = self.config.profile(reason)
+        stopping = self._phase in (Phase.STOPPING, Phase.HOLDING)
+        harder = not stopping or _harder(profile, self._profile)
+        if harder and self._phase is not Phase.HOLDING:
             self._stop_plan = plan_smooth_stop(
-                self.config.stop,
+                profile,
                 velocity_mps=motion.velocity_mps,
                 accel_mps2=motion.accel_mps2,
                 front_wheel_angle_rad=motion.steer_rad,
                 start_ns=now_ns,
             )
+        if not stopping:
             self._engaged_since_stop = False
             self._fresh = 0
         self._fire(Event.STOP)
-        if self._reason not in FINAL:
+        if self._reason not in FINAL and (harder or reason in FINAL):
             self._reason = reason
+        if harder:
+            self._profile = profile
+
+    @property
+    def profile(self) -> StopConfig | None:
+        """The profile of the stop under way (None while waiting or active)."""
+        return self._profile if self._stop_plan is not None else None
 
     def tick(  # noqa: PLR0913 (the state of things, by keyword)
         self,
@@ -249,12 +314,12 @@ class Supervisor:
         bus_ok: bool,
         foreign_sender: bool = False,
         vehicle_fault: bool = False,
-        emergency: bool = False,
-        implausible: frozenset[StopReason] = frozenset(),
+        held: frozenset[StopReason] = frozenset(),
     ) -> Phase:
         """Take the state of things at ``now_ns``; return the phase to act on.
 
-        ``implausible``: what the plausibility monitor finds now (its reasons).
+        ``held``: the other causes present now (what the plausibility monitor finds, what the
+        emergency latch holds).
         """
         self._reports_seen = self._reports_seen or reports_seen
         self._conditions.clear()
@@ -267,9 +332,7 @@ class Supervisor:
             self._conditions.add(StopReason.FOREIGN_SENDER)
         if vehicle_fault:
             self._conditions.add(StopReason.VEHICLE_FAULT)
-        if emergency:
-            self._conditions.add(StopReason.EMERGENCY)
-        self._conditions.update(implausible)
+        self._conditions.update(held)
         for condition in sorted(self._conditions):
             self.stop(condition, now_ns, motion)
         if self._phase is Phase.ACTIVE:

@@ -97,6 +97,9 @@ class VehicleModel:
     follow their commands (the car coasts, its wheel held)."""
     steering_unresponsive: bool = False
     """Fault injection: the steering alone ignores its commands (held where it is)."""
+    speed_mismatch: bool = False
+    """Fault injection: the wheel-speed sensors read twice the speed (the vehicle's own speed
+    stays true), as a wrong tyre size or a failing sensor would."""
     commands: Commands = field(default_factory=Commands)
     _pending: dict[str, _Pending] = field(default_factory=dict)
 
@@ -205,5 +208,6 @@ class VehicleModel:
 
     @property
     def wheel_speed_radps(self) -> float:
-        """Wheel speed (all four alike: no slip in this model)."""
-        return self.velocity_mps / self.params.wheel_radius_m
+        """Wheel speed (all four alike: no slip in this model; twice it with the fault)."""
+        factor = 2.0 if self.speed_mismatch else 1.0
+        return factor * self.velocity_mps / self.params.wheel_radius_m

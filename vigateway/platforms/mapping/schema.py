@@ -179,6 +179,9 @@ class PlatformSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_o
     (``{ resource = "vigateway_dbw.dbc" }``); a config or ``--dbc`` may override it."""
     wheelbase_m: Annotated[float, msgspec.Meta(ge=0.5, le=20)] = 2.7
     steering_ratio: Annotated[float, msgspec.Meta(ge=0.1, le=100)] = 1.0
+    wheel_radius_m: Annotated[float, msgspec.Meta(ge=0.05, le=5)] | None = None
+    """The tyres' rolling radius: the wheel speeds (rad/s) become a second speed source for the
+    plausibility monitor (none: the two are not compared)."""
     dbw_debounce: Annotated[int, msgspec.Meta(ge=0, le=1000)] = 3
     max_rejections: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 3
     """Consecutive rejected frames of one message that make its report stale."""
@@ -189,6 +192,7 @@ class Geometry(msgspec.Struct, frozen=True, kw_only=True):
 
     wheelbase_m: float | None = None
     steering_ratio: float | None = None
+    wheel_radius_m: float | None = None
 
 
 class MappingSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
