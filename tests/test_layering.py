@@ -101,8 +101,9 @@ LAYERS: dict[str, int] = {
     "ros2": 7,
     # vehicles: the interface, the registry, DBC + mapping platforms
     "platforms": 6,
-    # configuration (it holds the safety core's settings)
+    # configuration (it holds the safety core's settings); the status as diagnostics
     "config": 5,
+    "diagnostics": 5,
     # the pure core, then the messages it speaks
     "safety": 4,
     "messages": 3,

@@ -56,6 +56,15 @@ AUTO_ONLY = {
 SERVICE_REQUEST = STAMP + "uint8 mode"
 SERVICE_RESPONSE = "bool success"
 EMERGENCY = STAMP + "bool emergency"
+HEARTBEAT = "builtin_interfaces/Time stamp"
+DIAGNOSTICS = {
+    "diagnostic_msgs/msg/KeyValue": "string key\nstring value",
+    "diagnostic_msgs/msg/DiagnosticStatus": "byte level\nstring name\nstring message\n"
+    "string hardware_id\nKeyValue[] values",
+    "diagnostic_msgs/msg/DiagnosticArray": "std_msgs/Header header\nDiagnosticStatus[] status",
+}
+TRIGGER_REQUEST = "uint8 structure_needs_at_least_one_member"
+TRIGGER_RESPONSE = "bool success\nstring message"
 
 PACKAGES = {
     "universe": ("autoware_control_msgs", "autoware_vehicle_msgs", UNIVERSE_CONTROL),
@@ -71,6 +80,8 @@ def definitions(generation: str) -> dict[str, str]:
         "std_msgs/msg/Header": HEADER,
         "std_msgs/msg/String": "string data",
         "tier4_vehicle_msgs/msg/VehicleEmergencyStamped": EMERGENCY,
+        "tier4_external_api_msgs/msg/Heartbeat": HEARTBEAT,
+        **DIAGNOSTICS,
     }
     out |= {f"{control_pkg}/msg/{k}": v for k, v in control.items()}
     vehicle = VEHICLE | (AUTO_ONLY if generation == "auto" else {})
@@ -80,6 +91,7 @@ def definitions(generation: str) -> dict[str, str]:
 
 _PRIMITIVES: dict[str, Any] = {
     "bool": bool,
+    "byte": t.byte,
     "uint8": t.uint8,
     "int32": t.int32,
     "uint32": t.uint32,
@@ -105,9 +117,14 @@ def _fields(text: str, package: str, made: dict[str, Any]) -> list[tuple[str, An
             default = dataclasses.field(default="" if py is str else (False if py is bool else 0))
             out.append((name, py, default))
             continue
+        many = kind.endswith("[]")
+        kind = kind.removesuffix("[]")
         ref = kind.replace("/", "/msg/") if "/" in kind else f"{package}/msg/{kind}"
         cls = made[ref]
-        out.append((name, cls, dataclasses.field(default_factory=cls)))
+        if many:
+            out.append((name, t.sequence[cls], dataclasses.field(default_factory=list)))
+        else:
+            out.append((name, cls, dataclasses.field(default_factory=cls)))
     return out
 
 
@@ -134,4 +151,9 @@ def dds_types(generation: str) -> dict[str, Any]:
         ros = f"{vehicle}/srv/ControlModeCommand_{part}"
         dds = f"{vehicle}::srv::dds_::ControlModeCommand_{part}_"
         made[ros] = _struct(ros, dds, _fields(header + text, vehicle, made))
+    for part, text in (("Request", TRIGGER_REQUEST), ("Response", TRIGGER_RESPONSE)):
+        ros = f"std_srvs/srv/Trigger_{part}"
+        made[ros] = _struct(
+            ros, f"std_srvs::srv::dds_::Trigger_{part}_", _fields(header + text, "std_srvs", made)
+        )
     return made

@@ -73,6 +73,11 @@ def main() -> int:  # noqa: PLR0912, PLR0915 (one scenario, in order)
         default="silence",
         help="fall silent, or keep commanding and ask for an emergency stop",
     )
+    parser.add_argument(
+        "--clear",
+        action="store_true",
+        help="after the hazards: end the request, then clear the held stop through the service",
+    )
     args = parser.parse_args()
     types = dds_types(args.generation)
     control_pkg, vehicle, _ = PACKAGES[args.generation]
@@ -174,10 +179,59 @@ def main() -> int:  # noqa: PLR0912, PLR0915 (one scenario, in order)
         for report in hazard_r.take(10):
             if report.report == HAZARD_ENABLE:
                 say("hazards")
-                return 0
+                return clear(dp, types, time_type, emergency_w, deadline) if args.clear else 0
         time.sleep(1 / 30)
     say("error", what="no HazardLightsReport ENABLE")
     return 1
+
+
+def _levels(diagnostics_r: DataReader[Any]) -> dict[str, int]:
+    """The levels of the newest DiagnosticArray, by status name."""
+    arrays = diagnostics_r.take(10)
+    return {s.name: int(s.level) for s in arrays[-1].status} if arrays else {}
+
+
+def clear(dp: Any, types: dict[str, Any], time_type: Any, emergency_w: Any, deadline: float) -> int:
+    """End the request, read /diagnostics, and clear the held stop through the service."""
+    diagnostics_r = DataReader(
+        dp, Topic(dp, "rt/diagnostics", types["diagnostic_msgs/msg/DiagnosticArray"]), VOLATILE
+    )
+    emergency = types["tier4_vehicle_msgs/msg/VehicleEmergencyStamped"]
+    client = Qos(
+        RELIABLE, Policy.Durability.Volatile, Policy.History.KeepAll,
+        Policy.Userdata(b"clientid=standin-clear;"),
+    )  # fmt: skip
+    name = "vehicle/vigateway/clear_emergency"
+    request_w = DataWriter(
+        dp, Topic(dp, f"rq/{name}Request", types["std_srvs/srv/Trigger_Request"]), client
+    )
+    reply_r = DataReader(
+        dp, Topic(dp, f"rr/{name}Reply", types["std_srvs/srv/Trigger_Response"]), client
+    )
+    guid = request_w.instance_handle & (2**64 - 1)
+    request = types["std_srvs/srv/Trigger_Request"]
+    replies: list[tuple[bool, str]] = []
+    seq, levels, asked, when_asked = 0, {}, 0.0, {}
+    while time.monotonic() < deadline:
+        emergency_w.write(emergency(stamp=stamp(time_type), emergency=False))
+        levels = _levels(diagnostics_r) or levels
+        held = levels.get("vigateway: emergency stop") == ERROR
+        if held and time.monotonic() - asked > 0.5:  # held: ask for the clear, again if refused
+            seq, asked, when_asked = seq + 1, time.monotonic(), levels
+            request_w.write(request(guid=guid, seq=seq))
+        for reply in reply_r.take(10):
+            if reply.guid == guid:
+                replies.append((bool(reply.success), str(reply.message)))
+                if reply.success:
+                    say("cleared", held=when_asked, after=levels, replies=replies)
+                    return 0
+        time.sleep(0.1)
+    say("error", what="no clear", levels=levels, replies=replies)
+    return 1
+
+
+ERROR = 2
+"""``diagnostic_msgs/DiagnosticStatus.ERROR``."""
 
 
 if __name__ == "__main__":

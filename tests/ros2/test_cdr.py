@@ -8,6 +8,7 @@ and read ``rosbags``' bytes back to the same values.
 from __future__ import annotations
 
 import struct
+import typing
 from typing import Any
 
 import pytest
@@ -17,12 +18,19 @@ rosbags_typesys = pytest.importorskip("rosbags.typesys", reason="rosbags is not 
 
 from vigateway.ros2.msgs import types_of  # noqa: E402
 
-from .msgdefs import SERVICE_REQUEST, SERVICE_RESPONSE, definitions  # noqa: E402
+from .msgdefs import (  # noqa: E402
+    SERVICE_REQUEST,
+    SERVICE_RESPONSE,
+    TRIGGER_REQUEST,
+    TRIGGER_RESPONSE,
+    definitions,
+)
 
 GENERATIONS = ("universe", "auto")
 # Values that reach every corner of each primitive: zero, the extremes, and a mixed set.
 VALUES: dict[str, tuple[Any, Any, Any]] = {
     "bool": (False, True, True),
+    "byte": (0, 127, 3),  # rosbags takes it signed; the levels are 0-3
     "uint8": (0, 255, 22),
     "int32": (0, 2**31 - 1, -(2**31)),
     "uint32": (0, 2**32 - 1, 999_999_999),
@@ -48,6 +56,11 @@ def _values(store: Any, name: str, which: int, ours: Any) -> tuple[Any, Any]:
         if kind.name == "BASE":
             value = VALUES[detail[0]][which]
             theirs[fname], mine[fname] = value, value
+        elif kind.name == "SEQUENCE":  # none, one, two of the element, each of its own values
+            ref = detail[0][1]
+            sub_cls = typing.get_type_hints(ours, include_extras=True)[fname].__metadata__[0]
+            pairs = [_values(store, ref, k, sub_cls.subtype) for k in range(which)]
+            theirs[fname], mine[fname] = [a for a, _ in pairs], [b for _, b in pairs]
         else:
             ref = detail
             sub_cls = ours.__dataclass_fields__[fname].default_factory
@@ -105,5 +118,28 @@ def test_the_service_frames_are_rmw_cyclonedds(
     assert cls.__idl_typename__ == f"{package}::srv::dds_::ControlModeCommand_{part}_"
     ours = cls(guid=2**64 - 2, seq=41, **({"stamp": ty.Time(7, 8)} if stamp else {}), **fields)
     expected = body[:4] + struct.pack("<Qq", 2**64 - 2, 41) + body[4:]
+    assert ours.serialize() == expected
+    assert cls.deserialize(expected) == ours
+
+
+@pytest.mark.parametrize(
+    ("part", "text", "fields"),
+    [
+        ("Request", TRIGGER_REQUEST, {"structure_needs_at_least_one_member": 0}),
+        ("Response", TRIGGER_RESPONSE, {"success": False, "message": "still stands"}),
+    ],
+)
+def test_the_clear_service_is_std_srvs_trigger(
+    part: str, text: str, fields: dict[str, Any]
+) -> None:
+    name = f"std_srvs/msg/Trigger_{part}"  # rosbags registers it as a message
+    store = typestore("universe")
+    store.register(rosbags_typesys.get_types_from_msg(text, name))
+    body = bytes(store.serialize_cdr(store.types[name](**fields), name))
+    ty = types_of("universe")
+    cls = ty.TriggerRequest if part == "Request" else ty.TriggerResponse
+    assert cls.__idl_typename__ == f"std_srvs::srv::dds_::Trigger_{part}_"
+    ours = cls(guid=7, seq=2**62, **fields)
+    expected = body[:4] + struct.pack("<Qq", 7, 2**62) + body[4:]
     assert ours.serialize() == expected
     assert cls.deserialize(expected) == ours

@@ -76,3 +76,29 @@ async def test_an_emergency_request_stops_the_car_and_clamps_are_reported(tmp_pa
         assert g.supervisor.reason is StopReason.EMERGENCY
         assert StopReason.EMERGENCY in g.supervisor.critical
         assert g.counts["emergency_requests"] == 1
+
+
+async def test_the_held_emergency_stop_is_cleared_through_the_service(tmp_path: Path) -> None:
+    """/diagnostics says the stop is held after the request ended; the Trigger service clears it."""
+    domain = domain_id()
+    async with gateway(config(domain)) as (system, _monitor):
+        proc = await node(
+            tmp_path, "--domain", str(domain), "--drive", "2", "--end", "emergency", "--clear",
+            "--timeout", "60",
+        )  # fmt: skip
+        got = await events(proc, 90)
+        g = system.gateway
+        assert [e["event"] for e in got] == ["engaged", "drove", "hazards", "cleared"], got
+        cleared = got[-1]
+        assert cleared["held"]["vigateway: emergency stop"] == 2  # ERROR while held
+        assert cleared["held"]["vigateway: watchdog"] == 2
+        assert cleared["replies"][-1] == [True, ""]
+        for success, why in cleared["replies"][:-1]:  # refused while the request still stood
+            assert not success
+            assert why == "the emergency request still stands"
+        assert g.counts["emergency_cleared"] == 1
+        assert g.counts["emergency_request_ended"] == 1
+        assert g.counts["ros2_emergency_clears"] == len(cleared["replies"])
+        assert StopReason.EMERGENCY not in g.supervisor.critical
+        # The stack sent nothing since: the stop goes on by the resume rule, not the latch.
+        assert g.supervisor.phase in (Phase.STOPPING, Phase.HOLDING)

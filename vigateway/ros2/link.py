@@ -41,9 +41,13 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from vigateway.config import Ros2Section
+from vigateway.diagnostics import diagnostics
 from vigateway.errors import ConfigError
 from vigateway.messages import (
     Blinker,
+    Emergency,
+    EmergencyClear,
+    EmergencyHeartbeat,
     Mode,
     ModeChangeRequest,
     VehicleOdometry,
@@ -85,7 +89,7 @@ class Ros2Link:
         self,
         settings: Ros2Section,
         *,
-        admit: Callable[[Message, int], Rejected | None],
+        admit: Callable[[Message | Emergency, int], Rejected | None],
         set_emergency: Callable[[bool], None],
         clock: Callable[[], int],
         realtime_stamps: bool,
@@ -109,7 +113,7 @@ class Ros2Link:
         self._participant: DomainParticipant | None = None
         self._readers: list[tuple[DataReader[Any], Callable[[Any, int], None], _Pick]] = []
         self._writers: dict[str, DataWriter[Any]] = {}
-        self._service_reader: DataReader[Any] | None = None
+        self._services: list[tuple[DataReader[Any], Callable[[Any], None]]] = []
         self._discovery: list[tuple[BuiltinDataReader, frozenset[str]]] = []
         """Readers of DDS's own topics of endpoints, each with the topic names it looks for."""
         self.others: dict[str, set[str]] = {}
@@ -144,6 +148,7 @@ class Ros2Link:
             ("hazard_lights_cmd", ty.HazardLightsCommand, self._on_hazard, _newest),
             ("emergency_cmd", ty.VehicleEmergencyStamped, self._on_emergency, _emergency_kept),
             ("engage", ty.Engage, self._on_engage, _newest),
+            ("emergency_heartbeat", ty.Heartbeat, self._on_heartbeat, _newest),
         ]
         for key, kind, handler, pick in inputs:
             topic: Topic[Any] = Topic(dp, f"rt{self.name(key)}", kind)
@@ -157,6 +162,7 @@ class Ros2Link:
             ("hazard_lights_status", ty.HazardLightsReport, STATUS_QOS),
             ("gateway_status", ty.String, STATUS_QOS),
             ("safety_report", ty.String, STREAM_QOS),
+            ("diagnostics", ty.DiagnosticArray, STREAM_QOS),
         ]
         if s.generation == "auto":
             outputs += [
@@ -167,20 +173,26 @@ class Ros2Link:
             self._writers[kind.__name__ if key not in _STRINGS else key] = DataWriter(
                 dp, Topic(dp, f"rt{self.name(key)}", kind), qos
             )
-        # The service as rmw_cyclonedds makes one; the id in the user data pairs our reader
+        # The services as rmw_cyclonedds makes them; the id in the user data pairs our reader
         # and writer for the clients' "is the service there" check.
         service = self.name("control_mode_request")
         ident = f"serviceid={os.getpid():x}.{id(self):x};".encode()
         tagged = Qos(*SERVICE_QOS, Policy.Userdata(ident))
-        self._service_reader = DataReader(
-            dp, Topic(dp, f"rq{service}Request", ty.ControlModeCommandRequest), tagged, listener
-        )
-        self._writers["reply"] = DataWriter(
-            dp, Topic(dp, f"rr{service}Reply", ty.ControlModeCommandResponse), tagged
-        )
+        services: list[tuple[str, str, type, type, Callable[[Any], None]]] = [
+            ("control_mode_request", "reply", ty.ControlModeCommandRequest,
+             ty.ControlModeCommandResponse, self._on_mode_request),
+            ("clear_emergency", "cleared", ty.TriggerRequest, ty.TriggerResponse,
+             self._on_clear),
+        ]  # fmt: skip
+        for key, reply, request_type, reply_type, answer in services:
+            name = self.name(key)
+            topic = Topic(dp, f"rq{name}Request", request_type)
+            self._services.append((DataReader(dp, topic, tagged, listener), answer))
+            self._writers[reply] = DataWriter(dp, Topic(dp, f"rr{name}Reply", reply_type), tagged)
         # Only one vehicle interface writes the reports and serves the control-mode service:
         # another participant that does is another gateway, and one stack would drive both.
-        written = frozenset(w.topic.name for w in self._writers.values())
+        shared = self._writers["DiagnosticArray"].topic.name  # every node writes diagnostics
+        written = frozenset(w.topic.name for w in self._writers.values()) - {shared}
         self._discovery = [
             (BuiltinDataReader(dp, BuiltinTopicDcpsPublication), written),
             (
@@ -237,11 +249,12 @@ class Ros2Link:
         entities: list[Any] = [reader for reader, _, _ in self._readers]
         entities += [reader for reader, _ in self._discovery]
         self._discovery.clear()
-        entities += [*self._writers.values(), self._service_reader, self._participant]
-        entities.append(self._domain)
+        entities += [reader for reader, _ in self._services]
+        entities += [*self._writers.values(), self._participant, self._domain]
         self._readers.clear()
+        self._services.clear()
         self._writers.clear()
-        self._service_reader = self._participant = self._domain = None
+        self._participant = self._domain = None
         for entity in entities:
             if entity is not None:
                 _delete(entity)
@@ -291,11 +304,11 @@ class Ros2Link:
                     handler(sample, self.clock())
             except convert.RefusedError as err:
                 self._refused(err.code, err.reason)
-        if self._service_reader is not None:
-            requests = self._take(self._service_reader)
+        for service, answer in self._services:
+            requests = self._take(service)
             self.counts["ros2_samples"] += len(requests)
             for request in requests:
-                self._on_mode_request(request)
+                answer(request)
 
     def _take(self, reader: DataReader[Any]) -> list[Any]:
         """The valid samples a reader holds (a writer that left is an invalid one: skipped)."""
@@ -312,7 +325,7 @@ class Ros2Link:
             {"type": "safety_report", "report": "refused", "code": code, "reason": reason}
         )
 
-    def _pass(self, message: Message, arrived_ns: int) -> bool:
+    def _pass(self, message: Message | Emergency, arrived_ns: int) -> bool:
         rejected = self._admit(message, arrived_ns)
         if rejected is None:
             return True
@@ -339,6 +352,16 @@ class Ros2Link:
 
     def _on_emergency(self, msg: Any, _arrived_ns: int) -> None:
         self._set_emergency(bool(msg.emergency))
+
+    def _on_heartbeat(self, _msg: Any, arrived_ns: int) -> None:
+        self._pass(EmergencyHeartbeat(), arrived_ns)
+
+    def _on_clear(self, request: Any) -> None:
+        rejected = self._admit(EmergencyClear(), self.clock())
+        why = "" if rejected is None else rejected.reason
+        reply = self.types.TriggerResponse(request.guid, request.seq, rejected is None, why)
+        self._writers["cleared"].write(reply)
+        self.counts["ros2_emergency_clears"] += 1
 
     def _on_engage(self, msg: Any, arrived_ns: int) -> None:
         self._pass(_mode(convert.engage(msg)), arrived_ns)
@@ -381,6 +404,7 @@ class Ros2Link:
                 self._write(convert.vehicle_state_report(self.types, report, stamp))
         elif kind == "status":
             self._write_string("gateway_status", obj)
+            self._write_diagnostics(obj)
         elif kind == "safety_report":
             self._write_string("safety_report", obj)
 
@@ -393,6 +417,22 @@ class Ros2Link:
         writer = self._writers.get(key)
         if writer is not None:
             writer.write(self.types.String(msgspec.json.encode(obj).decode()))
+
+    def _write_diagnostics(self, status: dict[str, object]) -> None:
+        writer = self._writers.get("DiagnosticArray")
+        if writer is None:
+            return
+        ty = self.types
+        now = time.time_ns()  # ROS time: every node of the graph writes its diagnostics on it
+        stamp = ty.Time(now // 1_000_000_000, now % 1_000_000_000)
+        statuses = [
+            ty.DiagnosticStatus(
+                int(d.level), d.name, d.message, "vigateway", [ty.KeyValue(*v) for v in d.values]
+            )
+            for d in diagnostics(status)
+        ]
+        array = ty.DiagnosticArray(ty.Header(stamp, ""), statuses)
+        writer.write(array)
 
     def _stamp(self, monotonic_ns: int) -> int:
         if not self._realtime:

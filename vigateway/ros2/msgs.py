@@ -207,6 +207,59 @@ def _vehicle(package: str) -> SimpleNamespace:
     return SimpleNamespace(**made, **coded)
 
 
+@dataclass
+class Heartbeat(IdlStruct, typename=_msg("tier4_external_api_msgs", "Heartbeat")):
+    """``tier4_external_api_msgs/Heartbeat``: the external emergency watcher is alive."""
+
+    stamp: Time = field(default_factory=Time)
+
+
+@dataclass
+class TriggerRequest(IdlStruct, typename="std_srvs::srv::dds_::Trigger_Request_"):
+    """``std_srvs/Trigger`` request (empty: ROS gives it one placeholder byte)."""
+
+    guid: t.uint64 = 0
+    seq: t.int64 = 0
+    structure_needs_at_least_one_member: t.uint8 = 0
+
+
+@dataclass
+class TriggerResponse(IdlStruct, typename="std_srvs::srv::dds_::Trigger_Response_"):
+    """``std_srvs/Trigger`` response."""
+
+    guid: t.uint64 = 0
+    seq: t.int64 = 0
+    success: bool = False
+    message: str = ""
+
+
+@dataclass
+class KeyValue(IdlStruct, typename=_msg("diagnostic_msgs", "KeyValue")):
+    """``diagnostic_msgs/KeyValue``."""
+
+    key: str = ""
+    value: str = ""
+
+
+@dataclass
+class DiagnosticStatus(IdlStruct, typename=_msg("diagnostic_msgs", "DiagnosticStatus")):
+    """``diagnostic_msgs/DiagnosticStatus``: OK 0, WARN 1, ERROR 2, STALE 3."""
+
+    level: t.byte = 0
+    name: str = ""
+    message: str = ""
+    hardware_id: str = ""
+    values: t.sequence[KeyValue] = field(default_factory=list)  # type: ignore[type-arg, assignment]
+
+
+@dataclass
+class DiagnosticArray(IdlStruct, typename=_msg("diagnostic_msgs", "DiagnosticArray")):
+    """``diagnostic_msgs/DiagnosticArray``."""
+
+    header: Header = field(default_factory=Header)
+    status: t.sequence[DiagnosticStatus] = field(default_factory=list)  # type: ignore[type-arg, assignment]
+
+
 def types_of(generation: Generation) -> SimpleNamespace:
     """The message types of one generation, by their short names.
 
@@ -223,6 +276,12 @@ def types_of(generation: Generation) -> SimpleNamespace:
             Header=Header,
             String=String,
             VehicleEmergencyStamped=VehicleEmergencyStamped,
+            Heartbeat=Heartbeat,
+            TriggerRequest=TriggerRequest,
+            TriggerResponse=TriggerResponse,
+            KeyValue=KeyValue,
+            DiagnosticStatus=DiagnosticStatus,
+            DiagnosticArray=DiagnosticArray,
         )
     return _CACHE[generation]
 
