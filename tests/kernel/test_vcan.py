@@ -70,6 +70,8 @@ async def test_drive_then_the_stale_command_stop_with_hazards(tmp_path: Path) ->
             # The stack fell silent: the watchdog's smooth stop, hazards on, then holding.
             held = await status(client, lambda s: s["phase"] == "holding", seconds(20))
             assert held["reason"] == "stale_commands", held
+            # The vehicle obeyed on SocketCAN too: no plausibility finding (its wheels compared).
+            assert not [k for k in held["counters"] if k.startswith("implausible_")], held
             await client.wait_for(
                 "vehicle_state_report", lambda r: r["blinker"] == Blinker.HAZARD, seconds(5)
             )

@@ -58,6 +58,8 @@ class SoakResult:
     phases: Counter[str]
     rss_trend: list[tuple[float, int]]
     rejections: dict[str, int]
+    findings: dict[str, int]
+    """The plausibility monitor's findings (none, on a vehicle that obeys)."""
     first_stop: dict[str, object] | None = None
     """When (seconds into the run) and why the gateway first stopped the car, if it did."""
 
@@ -246,4 +248,5 @@ def _result(
         phases=phases,
         rss_trend=[],
         rejections={k: n for k, n in g.link.counts.items() if k.startswith("rejected_")},
+        findings={k: n for k, n in g.counts.items() if k.startswith("implausible_")},
     )

@@ -35,6 +35,7 @@ def test_demo_tells_the_whole_story(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert steered is not None
     assert float(steered[1]) == pytest.approx(angle, abs=0.01)
     assert "removed, the gear stays DRIVE" in out
+    assert "plausibility findings: none: the car did as asked" in out
     assert "headlights ON with them" in out
     assert re.search(r"watchdog: \d+ ms after the last command -> smooth stop, hazards on", out)
     assert re.search(r"\d+ clamp reports in this stage:\n.*one per command", out)

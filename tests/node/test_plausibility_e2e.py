@@ -7,6 +7,8 @@ the frames on the bus are recorded and decoded with the DBC. On the loop's virtu
 
 from __future__ import annotations
 
+import dataclasses
+
 import cantools
 import pytest
 
@@ -76,3 +78,17 @@ async def test_wheels_that_disagree_with_the_speed_are_found_and_stopped_comfort
     braking = [a for t, a in asked if t > found_at]
     assert min(braking) >= -COMFORTABLE_STOP.decel_mps2 - 0.01  # never harder than comfortable
     assert min(braking) < -0.5  # and a stop it is
+
+
+async def test_a_vehicle_at_the_worst_lag_the_margins_allow_raises_no_finding() -> None:
+    """Twice the simulated actuator's lag (0.3 s, the property test's bound) and a steering
+    lag six times its own: accelerating, braking hard, steering both ways; nothing is found."""
+    async with running() as rig:
+        model = rig.ecu.model
+        model.params = dataclasses.replace(model.params, accel_tau_s=0.3, steer_tau_s=0.3)
+        rig.engage()
+        for speed, accel, steer in ((6.0, 2.0, 0.2), (2.0, -3.0, -0.2), (5.0, 1.5, 0.0)):
+            await rig.stream(4.0, lambda s=speed, a=accel, st=steer: drive(s, a, st))  # type: ignore[misc]
+        assert rig.gateway.supervisor.phase is Phase.ACTIVE
+        assert not [k for k in rig.gateway.counts if k.startswith("implausible_")]
+        assert model.velocity_mps > 3.0

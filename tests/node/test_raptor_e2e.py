@@ -28,7 +28,8 @@ RAPTOR = {"name": "raptor", "dbc": RAPTOR_DBC}
 
 
 async def test_the_kit_engages_drives_stops_reverses_and_stops_on_stale_commands() -> None:
-    async with running(platform=RAPTOR) as rig:
+    # The simulated kit's tyres: its wheel speeds are compared with its speed, too.
+    async with running(platform=RAPTOR | {"wheel_radius_m": 0.33}) as rig:
         assert isinstance(rig.monitor, RaptorMonitor)
         model = rig.ecu.model
         rig.engage()
@@ -55,6 +56,8 @@ async def test_the_kit_engages_drives_stops_reverses_and_stops_on_stale_commands
             return odometry is not None and odometry.value.velocity_mps == 0.0
 
         await rig.until(reported_still, timeout=2)  # the report follows within a cycle
+        # The kit obeyed throughout: no plausibility finding, the wheel speeds compared too.
+        assert not [k for k in rig.gateway.counts if k.startswith("implausible_")]
         frames = rig.monitor.frames
         assert frames["AKit_SteeringRequest"] > 0
         assert frames["DBW_WheelSpeedReport"] > 0

@@ -33,6 +33,7 @@ def test_soak_accounts_for_every_frame_and_keeps_memory_flat() -> None:
     assert result["commands_sent"] > 0
     assert result["accepted"] + result["rejected"] == result["commands_sent"]  # none lost
     assert set(result["rejections"]) <= {"rejected_old_data"}
+    assert result["findings"] == {}  # the simulated vehicle obeys: no plausibility finding
     assert result["traffic_sent"] > 0
     assert result["traffic_seen"] == result["traffic_sent"]  # no frame lost on the bus
     assert result["rx_accounted"] == result["rx_frames"]

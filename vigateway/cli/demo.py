@@ -288,6 +288,7 @@ async def run_demo(config: Config, out: TextIO, record: str | None, plot: str | 
                     task.cancel()
             gateway = system.gateway
             counts = gateway.link.counts
+            findings = sorted(k[12:] for k in gateway.counts if k.startswith("implausible_"))
     finally:
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.remove_signal_handler(signal.SIGINT)
@@ -302,6 +303,7 @@ async def run_demo(config: Config, out: TextIO, record: str | None, plot: str | 
         f"  commands accepted: {counts['accepted']}, rejected: "
         f"{sum(v for k, v in counts.items() if k.startswith('rejected_'))}\n"
     )
+    out.write(f"  plausibility findings: {', '.join(findings) or 'none: the car did as asked'}\n")
     out.write(
         f"  stop began {figures['detect_ms']:.0f} ms after the last command; standstill from "
         f"{figures['speed_at_silence']:.1f} m/s in {figures['standstill_s']:.1f} s, "
