@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_replay.py [--frames N] [--big N]
 
-1. frames/s of ``replay decode`` to Parquet and to JSONL, and of the naive pipeline (python-can
+1. frames/s of ``replay decode`` to Parquet, JSONL and MCAP, and of the naive pipeline (python-can
    ``LogReader`` + cantools ``decode_message(decode_choices=False)``, rows collected per message
    and written with pyarrow / one JSON line per frame), on the same generated candump log, in the
    same run; and on the real logs of ``../shared/realdata`` where present;
@@ -160,6 +160,7 @@ def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
     runs, naive_runs = 3, 3 if frames < 200_000 else 2
     ours_pq = best(runs, lambda: decode_logs(read_candump(log), db, "parquet", fresh(tmp)))
     ours_jl = best(runs, lambda: decode_logs(read_candump(log), db, "jsonl", tmp / "ours.jsonl"))
+    ours_mc = best(runs, lambda: decode_logs(read_candump(log), db, "mcap", tmp / "ours.mcap"))
     cli_pq, _ = ours(log, db_path, fresh(tmp), "parquet")
     naive_pq = best(naive_runs, lambda: naive_parquet(log, db, fresh(tmp)))
     naive_jl = best(naive_runs, lambda: naive_jsonl(log, db, tmp / "naive.jsonl"))
@@ -169,6 +170,10 @@ def throughput(log: Path, db_path: Path, frames: int, tmp: Path) -> None:
     print(f"    ours  -> parquet {frames / ours_pq:12,.0f} frames/s  = {naive_pq / ours_pq:5.1f}x")
     print(f"    naive -> jsonl   {frames / naive_jl:12,.0f} frames/s")
     print(f"    ours  -> jsonl   {frames / ours_jl:12,.0f} frames/s  = {naive_jl / ours_jl:5.1f}x")
+    print(
+        f"    ours  -> mcap    {frames / ours_mc:12,.0f} frames/s  = {naive_pq / ours_mc:5.1f}x"
+        f" the naive Parquet; {ours_mc / ours_pq:.1f}x the time of ours -> parquet"
+    )
     print(f"    vigateway replay decode -> parquet, wall time of the command: {cli_pq:.2f} s")
     print(f"    (reading the file's lines: {frames / read_lines:,.0f} lines/s)")
 

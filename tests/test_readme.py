@@ -62,7 +62,7 @@ def _synopsis() -> dict[str, set[str]]:
             words = line.split()[1:]
             command = " ".join(w for w in words[:2] if re.fullmatch(r"[a-z]+", w))
             found.setdefault(command, set())
-        options = set(re.findall(r"(?<![\w-])(--?[a-z][a-z-]*)", line))
+        options = set(re.findall(r"(?<![\w-])(--?[a-z][a-z0-9-]*)", line))
         if "BUS OPTIONS" in line:
             options.add("BUS OPTIONS")
         found[command] |= options

@@ -55,6 +55,12 @@ def compare(db: cantools.database.can.Database, frames: list[can.Message]) -> in
             assert got is None, (frame, "ours", got, "cantools refuses")
             continue
         assert got is not None, (frame, "cantools", want, "ours refuses")
+        message = db.get_message_by_frame_id(frame.arbitration_id, frame.is_extended_id)
+        if message.protocol == "j1939":  # a J1939 message's addresses: ours, beside its signals
+            ident = frame.arbitration_id
+            pdu1 = (ident >> 16) & 0xFF < 240
+            assert got.pop("source_address") == ident & 0xFF
+            assert got.pop("destination_address") == ((ident >> 8) & 0xFF if pdu1 else 0xFF)
         assert got.keys() == want.keys(), (frame, got, want)
         for name in want:
             assert same(got[name], want[name]), (frame, name, got[name], want[name])

@@ -79,13 +79,15 @@ def jobs_number(text: str) -> int:
     return jobs
 
 
-def table_or_lines(out: Path | None) -> Literal["parquet", "jsonl"]:
-    """The default format for ``--out``: Parquet for a folder, JSONL for the rest.
+def table_or_lines(out: Path | None) -> Literal["parquet", "jsonl", "mcap"]:
+    """The default format for ``--out``: Parquet for a folder, MCAP for ``.mcap``, else JSONL.
 
     A new name without a suffix is a folder to make; stdout, a file, a pipe, a device: JSONL.
     """
     if out is not None and (out.is_dir() or not (out.exists() or out.suffix)):
         return "parquet"
+    if out is not None and out.suffix.lower() == ".mcap":
+        return "mcap"
     return "jsonl"
 
 

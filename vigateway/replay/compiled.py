@@ -13,6 +13,13 @@ nested multiplexers and containers are decoded frame by frame with cantools itse
 Frames shorter than their message are errors (cantools' "Wrong data size"); longer ones are cut
 to the message's length, as cantools' ``decode_message`` does (``strict_length``: refused, as
 the ``cantools decode`` command line does).
+
+J1939 (a message whose ``VFrameFormat`` is ``J1939PG``, every message of a DBC whose
+``ProtocolType`` is ``J1939``, or every extended message with ``j1939=True``): a frame matches
+by its parameter group number, whatever its priority and source address and, for PDU1 (PF below
+240), its destination; ``source_address`` and ``destination_address`` (255, global, for PDU2)
+are columns beside the signals. Multi-packet transport (BAM, CMDT) is not reassembled: a
+message longer than 8 bytes is matched only by frames of its own length.
 """
 
 from __future__ import annotations
@@ -125,6 +132,22 @@ def _key(frame_id: int, extended: bool) -> int:
     return frame_id | _EXTENDED if extended or frame_id > 0x7FF else frame_id
 
 
+def pgn(frame_id: Any) -> Any:  # noqa: ANN401 (an int or a numpy array of them)
+    """A 29-bit id's parameter group number: no priority, no source, no PDU1 destination."""
+    pf = (frame_id >> 16) & 0xFF
+    pdu1 = pf < 240
+    ps = (frame_id >> 8) & 0xFF
+    base = (frame_id >> 8) & 0x3FF00  # reserved, data page and PF
+    return base | (ps * (1 - pdu1) if isinstance(pdu1, bool) else np.where(pdu1, 0, ps))
+
+
+def _is_j1939(db: cantools.database.can.Database, m: cantools.database.can.Message) -> bool:
+    dbc = getattr(db, "dbc", None)
+    protocol = dbc.attributes.get("ProtocolType") if dbc is not None else None
+    value = getattr(protocol, "value", None)
+    return m.is_extended_frame and (m.protocol == "j1939" or value == "J1939")
+
+
 def _compile(signal: cantools.database.Signal) -> _Signal:
     big = signal.byte_order == "big_endian"
     if big:
@@ -149,6 +172,18 @@ def _compile(signal: cantools.database.Signal) -> _Signal:
     )
 
 
+def _addresses(decoded: Decoded, batch: FrameBatch) -> None:
+    """A J1939 message's source and destination addresses as two more columns."""
+    ids = batch.arbitration_id[decoded.rows].astype(np.int64)
+    pdu1 = ((ids >> 16) & 0xFF) < 240
+    for name, column in (
+        ("source_address", ids & 0xFF),
+        ("destination_address", np.where(pdu1, (ids >> 8) & 0xFF, 0xFF)),
+    ):
+        taken = name in decoded.columns
+        decoded.columns[f"j1939_{name}" if taken else name] = column
+
+
 class Decoder:
     """Decodes batches of frames against a database; counts what it could not decode."""
 
@@ -159,6 +194,7 @@ class Decoder:
         messages: set[str] | None = None,
         signals: set[str] | None = None,
         strict_length: bool = False,
+        j1939: bool = False,
     ) -> None:
         chosen = [m for m in db.messages if messages is None or m.name in messages]
         self.strict_length = strict_length
@@ -171,6 +207,15 @@ class Decoder:
         )
         standard = self._keys[self._keys < 0x800]
         self._standard[standard] = np.arange(len(standard))
+        pgn_matched = [m for m in chosen if _is_j1939(db, m) or (j1939 and m.is_extended_frame)]
+        # A PGN the DBC gives twice (one message per source): a frame of another source decodes
+        # as the first of them, each exact id as its own.
+        by_pgn: dict[int, int] = {}
+        for m in pgn_matched:
+            by_pgn.setdefault(int(pgn(m.frame_id)), _key(m.frame_id, extended=True))
+        self._pgns = np.array(sorted(by_pgn), np.uint64)
+        self._pgn_codes = np.searchsorted(self._keys, [by_pgn[p] for p in sorted(by_pgn)])
+        self._j1939_keys = frozenset(_key(m.frame_id, extended=True) for m in pgn_matched)
         self.messages: dict[int, _Message] = {}
         """The messages compiled so far: each on its first frame (a short log of a large DBC
         compiles a few of its hundreds)."""
@@ -191,6 +236,8 @@ class Decoder:
         # Group the frames by message: each frame's place among the chosen messages' sorted
         # keys (one past the last: none has its id), sorted by radix.
         codes = self._codes(ids[rows_all])
+        if len(self._pgns):
+            self._by_pgn(codes, ids[rows_all])
         order = rows_all[np.argsort(codes, kind="stable")]
         sizes = np.bincount(codes, minlength=len(self._keys) + 1)
         ends = np.cumsum(sizes).tolist()
@@ -201,8 +248,11 @@ class Decoder:
         words = np.ascontiguousarray(batch.data[:, :8]).view("<u8").ravel()
         for code in np.flatnonzero(sizes[:-1]).tolist():
             rows = order[ends[code] - int(sizes[code]) : ends[code]]
-            decoded = self._message(self._compiled(int(self._keys[code])), batch, rows, words)
+            key = int(self._keys[code])
+            decoded = self._message(self._compiled(key), batch, rows, words)
             if decoded is not None:
+                if key in self._j1939_keys:
+                    _addresses(decoded, batch)
                 out.append(decoded)
         return out
 
@@ -224,6 +274,16 @@ class Decoder:
             found = keys[np.minimum(at, len(keys) - 1)] == ids[extended]
             codes[extended[found]] = at[found]
         return codes
+
+    def _by_pgn(self, codes: npt.NDArray[Any], ids: npt.NDArray[np.uint64]) -> None:
+        """The extended frames no id matched, matched by their PGN (in place)."""
+        unknown = np.flatnonzero((codes == len(self._keys)) & (ids > 0x7FF))
+        if not len(unknown):
+            return
+        pgns = pgn(ids[unknown] & np.uint64(0x1FFFFFFF))
+        at = np.minimum(np.searchsorted(self._pgns, pgns), len(self._pgns) - 1)
+        found = self._pgns[at] == pgns
+        codes[unknown[found]] = self._pgn_codes[at[found]]
 
     def _compiled(self, key: int) -> _Message:
         message = self.messages.get(key)

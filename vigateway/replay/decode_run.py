@@ -9,14 +9,15 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from vigateway.errors import DbcError
+from vigateway.errors import DbcError, OutputError
 from vigateway.replay.candump import LogError
 from vigateway.replay.columns import FrameBatch
 
 if TYPE_CHECKING:
     import cantools
 
-    from vigateway.replay.output import Format
+    from vigateway.replay.mcap_out import McapWriter
+    from vigateway.replay.output import Format, JsonlWriter, TableWriter
 
 
 def check_names(kind: str, wanted: list[str] | None, known: list[str]) -> set[str] | None:
@@ -51,6 +52,7 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
     part: str = "part-0",
     common_metadata: bool = True,
     strict_length: bool = False,
+    j1939: bool = False,
 ) -> DecodeResult:
     """Decode the frames and write them out (``replay decode`` without its command line).
 
@@ -60,8 +62,18 @@ def decode_logs(  # noqa: PLR0913 (the decode's options, by keyword)
     from vigateway.replay.compiled import Decoder  # noqa: PLC0415
     from vigateway.replay.output import writer  # noqa: PLC0415
 
-    decoder = Decoder(db, messages=messages, signals=signals, strict_length=strict_length)
-    sink = writer(kind, out, part, common_metadata=common_metadata)
+    decoder = Decoder(
+        db, messages=messages, signals=signals, strict_length=strict_length, j1939=j1939
+    )
+    sink: JsonlWriter | TableWriter | McapWriter
+    if kind == "mcap":
+        from vigateway.replay.mcap_out import McapWriter  # noqa: PLC0415 (only for MCAP)
+
+        if out is None:
+            raise OutputError("--format mcap writes one file: give --out FILE.mcap")
+        sink = McapWriter(out, db)
+    else:
+        sink = writer(kind, out, part, common_metadata=common_metadata)
     per_message: Counter[str] = Counter()
     started = time.perf_counter()
     try:

@@ -269,6 +269,7 @@ class _Task:
     signals: set[str] | None
     strict: bool
     strict_length: bool
+    j1939: bool = False
 
 
 def _decode_one(task: _Task) -> LogResult:
@@ -300,6 +301,7 @@ def _decode_task(task: _Task) -> LogResult:
         part=f"part-{task.index:05d}",
         common_metadata=False,
         strict_length=task.strict_length,
+        j1939=task.j1939,
     )
     return LogResult(task.log, result.counts, result.per_message, frames.bad, result.seconds)
 
@@ -315,6 +317,7 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
     signals: set[str] | None = None,
     strict: bool = False,
     strict_length: bool = False,
+    j1939: bool = False,
     progress: bool = True,
     on_log: Callable[[LogResult], None] | None = None,
     span_bytes: int = CHUNK_BYTES,
@@ -347,7 +350,7 @@ def decode_fleet(  # noqa: PLR0913 (the decode's options, by keyword)
         pool = stack.enter_context(
             ProcessPoolExecutor(workers, mp_context=context, initializer=init[0], initargs=init[1])
         )
-        options = (dbc, kind, messages, signals, strict, strict_length)
+        options = (dbc, kind, messages, signals, strict, strict_length, j1939)
         futures: dict[Future[LogResult], tuple[int, int]] = {}
         for k, (i, span) in enumerate(tasks):
             target = str(joined.part(k) if joined is not None else out)

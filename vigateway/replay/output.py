@@ -39,7 +39,7 @@ from vigateway.errors import OutputError
 from vigateway.replay.columns import MAX_NS_SECONDS, FrameBatch
 from vigateway.replay.compiled import Decoded
 
-Format = Literal["jsonl", "csv", "parquet"]
+Format = Literal["jsonl", "csv", "parquet", "mcap"]
 _FLUSH_ROWS = 300000
 _WRITERS = 2
 """Threads writing a dataset's tables (each message's file belongs to one)."""
@@ -592,9 +592,14 @@ def write_common_metadata(
 def writer(
     kind: Format, out: Path | None, part: str = "part-0", *, common_metadata: bool = True
 ) -> JsonlWriter | TableWriter:
-    """The writer for a format (JSONL may go to stdout; tables need a directory)."""
+    """The writer for a format (JSONL may go to stdout; tables need a directory).
+
+    MCAP is :class:`vigateway.replay.mcap_out.McapWriter`'s (it takes the DBC, for its schemas).
+    """
     if kind == "jsonl":
         return JsonlWriter(out)
+    if kind == "mcap":
+        raise OutputError("--format mcap writes one file with its DBC: McapWriter")
     if out is None:
         raise OutputError(f"--format {kind} writes a directory: give --out DIR")
     return TableWriter(out, kind, part, common_metadata=common_metadata)

@@ -37,10 +37,13 @@ def add_parser(
         help="candump -l/-L (.gz), ASC, BLF, TRC; a folder (its logs) or a glob pattern",
     )
     decode.add_argument("--dbc", required=True, metavar="DBC", help="the DBC to decode with")
-    decode.add_argument("--out", metavar="OUT", help="a file (jsonl) or a directory (csv, parquet)")
-    decode.add_argument("--format", choices=("jsonl", "csv", "parquet"), default=None,
+    decode.add_argument(
+        "--out", metavar="OUT", help="a file (jsonl, mcap) or a directory (csv, parquet)"
+    )
+    decode.add_argument("--format", choices=("jsonl", "csv", "parquet", "mcap"), default=None,
                         help="default: parquet if OUT is a directory or a new name without a"
-                        " suffix, else jsonl (a file, a pipe, a device)")  # fmt: skip
+                        " suffix, mcap for a .mcap file, else jsonl (a file, a pipe, a"
+                        " device)")  # fmt: skip
     decode.add_argument(
         "--messages",
         type=names,
@@ -65,6 +68,11 @@ def add_parser(
         "--strict-length",
         action="store_true",
         help="refuse frames longer than their message (as the cantools decode command)",
+    )
+    decode.add_argument(
+        "--j1939",
+        action="store_true",
+        help="match every extended frame by its J1939 PGN (a J1939 DBC does without it)",
     )
     add_log_options(decode)
     decode.set_defaults(
@@ -98,7 +106,9 @@ def _decode(args: argparse.Namespace) -> int:
     kind: Format = args.format or table_or_lines(out)
     if kind != "jsonl" and out is not None and out.is_dir():
         check_no_dataset(out)
-    jobs = args.jobs or default_jobs()
+    if kind == "mcap" and (out is None or out.is_dir()):
+        raise OutputError("--format mcap writes one file: give --out FILE.mcap")
+    jobs = 1 if kind == "mcap" else (args.jobs or default_jobs())  # one file, one writer
     # Several processes for several logs, or for one long candump log cut into spans.
     if jobs > 1 and (out is not None or kind == "jsonl") and len(tasks_of(paths, jobs, kind)) > 1:
         return _fleet(args, paths, out, kind, jobs, messages, signals)
@@ -111,6 +121,7 @@ def _decode(args: argparse.Namespace) -> int:
         messages=messages,
         signals=signals,
         strict_length=args.strict_length,
+        j1939=args.j1939,
     )
     summary(result.counts, frames.bad, result.per_message, result.seconds, print_to=sys.stderr)
     return 0
@@ -145,6 +156,7 @@ def _fleet(  # noqa: PLR0913, PLR0917 (what _run worked out)
         signals=signals,
         strict=args.strict,
         strict_length=args.strict_length,
+        j1939=args.j1939,
         progress=not args.no_progress,
         on_log=one,
     )
