@@ -17,6 +17,7 @@ LOST = frozenset({StopReason.HEARTBEAT_LOST})
 
 def test_a_request_latches_and_its_end_does_not_clear_it() -> None:
     latch = EmergencyLatch(EmergencyConfig(), T0)
+    assert latch.asked is False
     assert latch.latched(T0) == frozenset()
     assert latch.request(True) is True
     assert latch.request(True) is False  # the same request, again: not a new one
@@ -93,6 +94,11 @@ def test_both_causes_hold_together_and_one_clear_ends_both() -> None:
     latch.heartbeat(T0 + 250 * MS)
     assert latch.clear(T0 + 250 * MS) is None
     assert latch.latched(T0 + 250 * MS) == frozenset()
+
+
+def test_config_takes_any_positive_finite_timeout() -> None:
+    assert EmergencyConfig(heartbeat_timeout_ms=0.5).heartbeat_timeout_ms == 0.5
+    assert EmergencyConfig(heartbeat_timeout_ms=1e12).heartbeat_timeout_ms == 1e12
 
 
 @pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), "500"])

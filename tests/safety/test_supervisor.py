@@ -253,7 +253,9 @@ def test_the_stop_follows_its_config() -> None:
 
 
 def test_both_profiles_must_be_given() -> None:
-    with pytest.raises(ValueError, match="profiles"):
+    with pytest.raises(
+        ValueError, match=r"profiles must give each of \['comfortable', 'emergency'\]"
+    ):
         SupervisorConfig(profiles={StopProfile.EMERGENCY: EMERGENCY_STOP})
 
 

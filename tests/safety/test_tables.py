@@ -152,6 +152,7 @@ def test_vcc_velocity_and_rear_wheel_clamped(sm: SafetyStateMachine) -> None:
         (Gear.LOW, 2.0, 2.0),
         (Gear.REVERSE, -3.0, -3.0),
         (Gear.REVERSE, 3.0, 0.0),
+        (Gear.REVERSE, 0.5, 0.0),
         (Gear.REVERSE, 0.0, 0.0),
         (Gear.NEUTRAL, -3.0, -3.0),
         (Gear.PARK, 3.0, 3.0),

@@ -39,7 +39,7 @@ from vigateway.messages import (
     Wiper,
 )
 from vigateway.node.in_process import LocalSystem, local_system
-from vigateway.node.record import Recorder
+from vigateway.node.record import recorder_for
 from vigateway.safety.supervisor import Phase
 from vigateway.small_files import check_output_path
 
@@ -259,7 +259,7 @@ async def _script(run: _Run) -> dict[str, float]:
 
 async def run_demo(config: Config, out: TextIO, record: str | None, plot: str | None) -> int:
     """Run the scripted demo; return the exit status (130 after Ctrl-C, once the car stopped)."""
-    recorder = Recorder(record, config.bus.channel) if record else None  # the bus it is on
+    recorder = recorder_for(record, config.bus.channel) if record else None  # the bus it is on
     loop = asyncio.get_running_loop()
     interrupted = False
     try:

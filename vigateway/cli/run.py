@@ -18,7 +18,7 @@ from vigateway.config import Config, load_config
 from vigateway.errors import ConfigError
 from vigateway.node.assembly import config_bus, open_system
 from vigateway.node.gateway import Gateway
-from vigateway.node.record import Recorder
+from vigateway.node.record import recorder_for
 from vigateway.node.sdnotify import SdNotify
 from vigateway.small_files import check_output_path
 
@@ -90,7 +90,9 @@ async def run_gateway(  # noqa: PLR0913 (what to run, and what the caller wants 
     recorder = None
     if record:
         max_bytes, max_seconds = rotate
-        recorder = Recorder(record, settings.channel, max_bytes=max_bytes, max_seconds=max_seconds)
+        recorder = recorder_for(
+            record, settings.channel, max_bytes=max_bytes, max_seconds=max_seconds
+        )
     stop = shutdown or asyncio.Event()
     stop_on_signals(stop, signals if signals is not None else [])
     try:

@@ -12,6 +12,7 @@ import contextlib
 import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import can
 
@@ -24,8 +25,26 @@ from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
 from vigateway.platforms.dbc import DbcPlatform
 from vigateway.platforms.factory import build_platform
-from vigateway.platforms.interface import FrameSender
+from vigateway.platforms.interface import FrameSender, PlatformInterface
 from vigateway.sim.ecu import SimEcu, serve
+
+if TYPE_CHECKING:
+    from vigateway.node.record_mcap import McapRecorder
+
+
+def _gateway(  # noqa: PLR0913, PLR0917 (open_system's parts, in its order)
+    config: Config,
+    managed: ManagedBus,
+    platform: PlatformInterface,
+    notify: SdNotify | None,
+    recorder: Recorder | McapRecorder | None,
+    clock: Callable[[], int],
+) -> Gateway:
+    """The gateway, with the recorder on it (an MCAP recorder takes the gateway's side too)."""
+    gateway = Gateway(config, managed, platform, notify=notify, recorder=recorder, clock=clock)
+    if recorder is not None:
+        recorder.attach(gateway)
+    return gateway
 
 
 @dataclass
@@ -72,7 +91,7 @@ async def open_system(  # noqa: PLR0913 (the parts a caller may bring)
     bus: BusSettings | None = None,
     dbc: str | None = None,
     sim: bool = False,
-    recorder: Recorder | None = None,
+    recorder: Recorder | McapRecorder | None = None,
     notify: SdNotify | None = None,
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
     open_bus: Callable[[BusSettings], can.BusABC] = buses.open_bus,
@@ -121,7 +140,7 @@ async def open_system(  # noqa: PLR0913 (the parts a caller may bring)
             sim_task = asyncio.create_task(
                 serve(vehicle_bus, ecu, sim_stop, clock=clock), name="sim"
             )
-        gateway = Gateway(config, managed, platform, notify=notify, recorder=recorder, clock=clock)
+        gateway = _gateway(config, managed, platform, notify, recorder, clock)
         task = asyncio.create_task(gateway.run(stop), name="gateway")
         listening = asyncio.create_task(gateway.listening.wait())
         await asyncio.wait({task, listening}, return_when=asyncio.FIRST_COMPLETED)

@@ -225,6 +225,9 @@ class NodeCore:
         self._disengage_pending = False
         """The stack asked to disengage a moving car: the stop runs, the disengage waits."""
         self._pending_arrival_ns: int | None = None
+        self.tap: Callable[[str, object], None] | None = None
+        """Told each message screened (``received``) and each command sent (``sent_control``,
+        ``sent_state``): a recorder's."""
         self.guard: Guard | None = None
         self.reports: Reports | None = None
         self.watchdog: Ticks | None = None
@@ -253,6 +256,8 @@ class NodeCore:
         (``node.max_intake_hz``, every sender and link together, control commands and requests
         each their own), else they are refused ``busy``.
         """
+        if self.tap is not None:
+            self.tap("received", message)
         match message:
             case EmergencyRequest():
                 self.emergency(message.emergency, now_ns)
@@ -421,6 +426,10 @@ class NodeCore:
         status = self.platform.send_control_command(control)
         if state:
             self.platform.send_state_command(state_cmd)
+        if self.tap is not None:
+            self.tap("sent_control", control)
+            if state:
+                self.tap("sent_state", state_cmd)
         self.guard.cycle(failed=status is PlatformStatus.BUS_ERROR)
         self.counts[f"tx_{status}"] += 1
         self.sent_motion = _motion(control, self.sm.odometry.velocity_mps)

@@ -13,6 +13,7 @@ import time
 import uuid
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import can
 import msgspec
@@ -25,6 +26,9 @@ from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.platforms.interface import FrameSender
 from vigateway.sim.ecu import SimEcu
+
+if TYPE_CHECKING:
+    from vigateway.node.record_mcap import McapRecorder
 
 
 def _plain(settings: BusSettings) -> can.BusABC:
@@ -49,7 +53,7 @@ class LocalSystem:
 async def local_system(  # noqa: PLR0913 (the test harness's options, by keyword)
     config: Config,
     *,
-    recorder: Recorder | None = None,
+    recorder: Recorder | McapRecorder | None = None,
     wrap_send: Callable[[FrameSender], FrameSender] | None = None,
     open_bus: Callable[[BusSettings], can.BusABC] = _plain,
     open_vehicle_bus: Callable[[BusSettings], can.BusABC] = _plain,

@@ -18,11 +18,30 @@ import contextlib
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import can
 import structlog
 
+from vigateway.errors import ConfigError
 from vigateway.platforms.interface import FrameSender
+
+if TYPE_CHECKING:
+    from vigateway.node.record_mcap import McapRecorder
+
+
+def recorder_for(
+    path: str, channel: str, *, max_bytes: int | None = None, max_seconds: float | None = None
+) -> Recorder | McapRecorder:
+    """The recorder a path asks for: MCAP for ``.mcap`` (never rotated), else candump -L."""
+    if Path(path).suffix.lower() == ".mcap":
+        if max_bytes is not None or max_seconds is not None:
+            msg = "an MCAP recording does not rotate: record candump -L (.log) to rotate"
+            raise ConfigError(msg, path=path)
+        from vigateway.node.record_mcap import McapRecorder  # noqa: PLC0415 (only for MCAP)
+
+        return McapRecorder(path, channel)
+    return Recorder(path, channel, max_bytes=max_bytes, max_seconds=max_seconds)
 
 
 def numbered(path: str, index: int) -> str:
@@ -67,6 +86,10 @@ class Recorder(can.Listener):
         self._writer = can.CanutilsLogWriter(name, channel=self.channel)
         self.files.append(name)
         self._opened = self._clock()
+
+    def attach(self, gateway: object) -> None:
+        """A candump log holds the frames only: nothing of the gateway's to take."""
+        del gateway
 
     def sender(self, send: FrameSender) -> FrameSender:
         """Wrap a sender so that what it sends is recorded too."""

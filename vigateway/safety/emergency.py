@@ -42,7 +42,6 @@ class EmergencyLatch:
     """What holds the car stopped until an explicit clear."""
 
     def __init__(self, config: EmergencyConfig, start_ns: int) -> None:
-        self.config = config
         self._timeout_ns = (
             None
             if config.heartbeat_timeout_ms is None
