@@ -77,13 +77,19 @@ def civic() -> tuple[Path, Path]:
     return CIVIC_LOG, CIVIC_DBC
 
 
+@pytest.fixture
+def civic_mcap(tmp_path: Path, civic: tuple[Path, Path]) -> Path:
+    """The Civic log decoded to MCAP by the command line."""
+    out = tmp_path / "civic.mcap"
+    assert _decode(*civic, out) == 0
+    return out
+
+
 def test_the_civic_log_has_cantools_messages_and_values_channel_by_channel(
-    tmp_path: Path, civic: tuple[Path, Path]
+    civic: tuple[Path, Path], civic_mcap: Path
 ) -> None:
     log, dbc = civic
-    out = tmp_path / "civic.mcap"
-    assert _decode(log, dbc, out) == 0
-    ours = _by_topic(out)
+    ours = _by_topic(civic_mcap)
     theirs = _cantools(log, dbc)
     assert set(ours) - {RAW_TOPIC} == set(theirs)
     for name, rows in theirs.items():
@@ -102,11 +108,8 @@ def test_the_civic_log_has_cantools_messages_and_values_channel_by_channel(
     assert times[0] == int(seconds) * 1_000_000_000 + int(fraction.ljust(9, "0"))
 
 
-def test_every_message_is_valid_for_its_schema(tmp_path: Path, civic: tuple[Path, Path]) -> None:
-    log, dbc = civic
-    out = tmp_path / "civic.mcap"
-    assert _decode(log, dbc, out) == 0
-    with out.open("rb") as f:
+def test_every_message_is_valid_for_its_schema(civic_mcap: Path) -> None:
+    with civic_mcap.open("rb") as f:
         reader = mcap_reader.make_reader(f)
         checked = Counter[str]()
         for schema, channel, message in reader.iter_messages():
@@ -138,13 +141,10 @@ def _valid(value: Any, prop: dict[str, Any]) -> bool:
 
 
 def test_another_reader_of_the_records_finds_the_same_channels_and_counts(
-    tmp_path: Path, civic: tuple[Path, Path]
+    civic_mcap: Path,
 ) -> None:
-    log, dbc = civic
-    out = tmp_path / "civic.mcap"
-    assert _decode(log, dbc, out) == 0
-    library = {topic: len(rows) for topic, rows in _by_topic(out).items()}
-    assert _records(out.read_bytes()) == library
+    library = {topic: len(rows) for topic, rows in _by_topic(civic_mcap).items()}
+    assert _records(civic_mcap.read_bytes()) == library
 
 
 _MAGIC = b"\x89MCAP0\r\n"

@@ -38,6 +38,18 @@ def positive_number(text: str) -> float:
     return value
 
 
+def positive_whole(text: str) -> int:
+    """A whole number > 0 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        msg = f"not a whole number > 0: {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
 def bounded(low: float, high: float, what: str) -> Callable[[str], float]:
     """An argparse type: a number from ``low`` to ``high``, else one line.
 

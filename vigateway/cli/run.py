@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import dataclasses
-import math
 import signal
 
 import msgspec
@@ -13,7 +12,13 @@ import msgspec
 from vigateway import log
 from vigateway.bus import BusSettings
 from vigateway.cli.interrupt import after_stop, stop_on_signals
-from vigateway.cli.options import add_bus_arguments, bus_settings, port_number
+from vigateway.cli.options import (
+    add_bus_arguments,
+    bus_settings,
+    port_number,
+    positive_number,
+    positive_whole,
+)
 from vigateway.config import Config, load_config
 from vigateway.errors import ConfigError
 from vigateway.node.assembly import config_bus, open_system
@@ -33,13 +38,13 @@ def add_subparser(
     parser.add_argument("--record", metavar="PATH", help="write every frame as a candump -L log")
     parser.add_argument(
         "--record-max-bytes",
-        type=_positive_int,
+        type=positive_whole,
         metavar="N",
         help="rotate: a new numbered file (PATH.000, .001 ...) once one holds N bytes",
     )
     parser.add_argument(
         "--record-max-seconds",
-        type=_positive_float,
+        type=positive_number,
         metavar="S",
         help="rotate: a new numbered file once one is S seconds old",
     )
@@ -47,28 +52,6 @@ def add_subparser(
         "--port", type=port_number, help="UDP port of the command link (0: any free)"
     )
     parser.set_defaults(func=_run)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        msg = f"not a whole number above 0: {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        msg = f"not a number of seconds above 0: {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return value
 
 
 async def run_gateway(  # noqa: PLR0913 (what to run, and what the caller wants to learn)
