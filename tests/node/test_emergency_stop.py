@@ -21,6 +21,7 @@ from vigateway.messages import (
 from vigateway.safety.intake import RejectCode
 from vigateway.safety.supervisor import Phase, StopReason
 
+from .harness import captured_logs
 from .test_core import CYCLE_MS, CoreRig, _drive
 
 HEARTBEAT = "[emergency]\nheartbeat_timeout_ms = 500\n"
@@ -128,5 +129,29 @@ def test_a_gateway_whose_watcher_never_showed_up_never_drives() -> None:
         rig.run(200, _drive)
         _held(rig)
         assert rig.ecu.model.velocity_mps == 0.0
+    finally:
+        rig.close()
+
+
+def test_a_flood_of_requests_and_clears_is_counted_not_logged_line_by_line() -> None:
+    """An emergency toggled a thousand times, a clear asked a thousand times while it stands:
+    one warning each, every one counted (the journal is never a line per message)."""
+    rig = CoreRig()
+    try:
+        rig.drive_to(2.0)
+        with captured_logs() as logs:
+            for _ in range(1000):
+                assert rig.admit(EmergencyRequest(emergency=True)) is None
+                assert rig.admit(EmergencyRequest(emergency=False)) is None
+            assert rig.admit(EmergencyRequest(emergency=True)) is None
+            refused = [rig.admit(EmergencyClear()) for _ in range(1000)]
+        assert all(r is not None and r.code is RejectCode.EMERGENCY_HELD for r in refused)
+        events = [e["event"] for e in logs]
+        assert events.count("emergency_request") == 1
+        assert events.count("emergency_clear_refused") == 1
+        assert rig.gateway.counts["emergency_requests"] == 1001
+        assert rig.gateway.counts["emergency_request_ended"] == 1000
+        assert rig.gateway.counts["emergency_clear_refused"] == 1000
+        _held(rig)
     finally:
         rig.close()

@@ -44,7 +44,7 @@ from vigateway.messages import (
 )
 from vigateway.platforms.interface import PlatformInterface, PlatformStatus
 from vigateway.safety import DbwState, SafetyStateMachine
-from vigateway.safety.emergency import EmergencyConfig, EmergencyLatch
+from vigateway.safety.emergency import ClearRefused, EmergencyConfig, EmergencyLatch
 from vigateway.safety.envelope import Envelope, EnvelopeConfig, Limited, Measured
 from vigateway.safety.filters import Derivative
 from vigateway.safety.intake import Intake, IntakeConfig, Message, RejectCode, Rejected
@@ -210,6 +210,7 @@ class NodeCore:
         heartbeat_ms = config.emergency.heartbeat_timeout_ms
         self.latch = EmergencyLatch(EmergencyConfig(heartbeat_ms), start_ns)
         """The emergency stop that holds until an explicit clear (the watchdog reads it)."""
+        self._refusal_said: ClearRefused | None = None
         self._accel_now: float | None = None
         """The acceleration measured from the reported speed, as of the last cycle."""
         self.budgets = intake_budgets(config.node.max_intake_hz, start_ns)
@@ -371,13 +372,16 @@ class NodeCore:
         """
         assert self.watchdog is not None  # noqa: S101 (attached before the first message)
         was = self.latch.asked
+        held = StopReason.EMERGENCY in self.latch.latched(now_ns)
         if self.latch.request(on):
             self.counts["emergency_requests"] += 1
-            self.log.warning("emergency_request", on=True, action="safe stop, held until cleared")
-            self.watchdog.tick(now_ns)
+            if not held:  # one line a stop: a request while it holds adds nothing to say
+                self.log.warning(
+                    "emergency_request", on=True, action="safe stop, held until cleared"
+                )
+                self.watchdog.tick(now_ns)
         elif was and not on:
             self.counts["emergency_request_ended"] += 1
-            self.log.info("emergency_request", on=False, action="held until cleared")
 
     def clear_emergency(self, now_ns: int) -> Rejected | None:
         """The explicit clear of a held emergency stop; why not, if it may not clear yet.
@@ -390,8 +394,11 @@ class NodeCore:
         refused = self.latch.clear(now_ns)
         if refused is not None:
             self.counts["emergency_clear_refused"] += 1
-            self.log.warning("emergency_clear_refused", why=str(refused))
+            if refused is not self._refusal_said:  # a line per reason, not per clear asked
+                self._refusal_said = refused
+                self.log.warning("emergency_clear_refused", why=str(refused))
             return Rejected(RejectCode.EMERGENCY_HELD, str(refused))
+        self._refusal_said = None
         if held:
             self.counts["emergency_cleared"] += 1
             self.log.warning("emergency_cleared", was=sorted(str(r) for r in held))

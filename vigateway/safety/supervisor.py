@@ -11,12 +11,14 @@ a pair it does not hold is refused: :class:`~vigateway.safety.transitions.Illega
 What fires them is the condition-triggered part, code beside the table in :meth:`Supervisor.tick`:
 no command for ``command_timeout_ms`` while ACTIVE (stop, ``stale_commands``); the vehicle's
 reports stale, the bus failing, another node sending our command ids, the vehicle reporting a
-fault or a driver override (stop, critical, every tick while it lasts), the stack asking for an
-emergency stop (stop, every tick while it asks); :meth:`Supervisor.stop`
-(shutdown, a violation, a failed task).
+fault or a driver override (stop, critical, every tick while it lasts), and the causes given as
+``held`` (the plausibility monitor's findings while they last, the emergency latch's until it
+is cleared); :meth:`Supervisor.stop` (shutdown, a violation, a failed task). Each cause stops
+with its profile (``causes``: comfortable or emergency); a stop under way is planned again only
+for a harder one, and keeps its first cause as its reason otherwise.
 
 Resume rule: the condition that caused the stop is gone (a critical one: reports fresh again, the
-bus sending again, no foreign sender; no emergency request), the stack has sent
+bus sending again, no foreign sender; nothing held), the stack has sent
 ``resume_cycles`` commands in a row with no gap longer than ``command_timeout_ms``, and, when
 ``resume_requires_engage`` (the default), the stack has asked to engage (mode AUTONOMOUS)
 after the stop began. After :meth:`Supervisor.require_engage` (the bus was reopened or
