@@ -237,6 +237,9 @@ class EmergencySection(msgspec.Struct, forbid_unknown_fields=True, frozen=True, 
     heartbeat_timeout_ms: Annotated[float, _range(1, 600_000)] | None = None
     """Silence on the external emergency heartbeat this long is an emergency, from the start
     on (none: no heartbeat is watched)."""
+    state_file: str | None = None
+    """Where a held emergency stop is kept across restarts (default: ``emergency.json`` in
+    systemd's ``$STATE_DIRECTORY``; elsewhere none)."""
 
 
 _MOVED = {

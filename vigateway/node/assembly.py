@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from vigateway import bus as buses
 from vigateway.bus import BusSettings, ManagedBus
 from vigateway.config import Config
 from vigateway.errors import ConfigError
+from vigateway.node import latch_file
 from vigateway.node.gateway import Gateway
 from vigateway.node.record import Recorder
 from vigateway.node.sdnotify import SdNotify
@@ -40,10 +42,16 @@ def _gateway(  # noqa: PLR0913, PLR0917 (open_system's parts, in its order)
     recorder: Recorder | McapRecorder | None,
     clock: Callable[[], int],
 ) -> Gateway:
-    """The gateway, with the recorder on it (an MCAP recorder takes the gateway's side too)."""
+    """The gateway, its recorder on it, and an emergency stop held before a restart held again.
+
+    An MCAP recorder takes the gateway's side too.
+    """
     gateway = Gateway(config, managed, platform, notify=notify, recorder=recorder, clock=clock)
     if recorder is not None:
         recorder.attach(gateway)
+    kept = latch_file.state_path(config.emergency.state_file)
+    latch_file.restore(gateway.core.latch, kept)  # a stop held before a restart holds again
+    gateway.watchdog.keep = functools.partial(latch_file.save, kept)
     return gateway
 
 

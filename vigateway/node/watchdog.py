@@ -52,6 +52,8 @@ class Watchdog:
         self.latched = latched
         """What holds the car stopped until a clear (the emergency latch), at a time."""
         self._held: frozenset[StopReason] = frozenset()
+        self.keep: Callable[[frozenset[StopReason]], None] = lambda _held: None
+        """Told what the latch holds each time it changes (it is kept across restarts)."""
         self.log = structlog.get_logger("vigateway")
         self.phase = Phase.WAITING
         """The phase acted on (the supervisor's, as of the last tick)."""
@@ -67,6 +69,8 @@ class Watchdog:
         held = self.latched(now_ns)
         for cause in sorted(held - self._held):
             self.log.error("emergency_held", cause=str(cause), action="safe stop until cleared")
+        if held != self._held:
+            self.keep(held)
         self._held = held
         phase = s.tick(
             now_ns,
