@@ -8,6 +8,7 @@ clear, which removes the file. Under systemd the file is in the unit's ``StateDi
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -90,3 +91,17 @@ def test_a_state_file_that_cannot_be_written_is_one_line(tmp_path: Path) -> None
     with captured_logs() as logs:
         save(tmp_path / "no" / "such" / "dir.json", frozenset({StopReason.EMERGENCY}))
     assert [e["event"] for e in logs] == ["emergency_not_kept"]
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory"])
+def test_a_state_file_that_is_not_a_file_holds_the_stop_without_blocking(
+    tmp_path: Path, kind: str
+) -> None:
+    state = tmp_path / "emergency.json"
+    if kind == "fifo":
+        os.mkfifo(state)  # no writer: a blocking read would never return
+    else:
+        state.mkdir()
+    latch = EmergencyLatch(EmergencyConfig(), 0)
+    assert restore(latch, state) == {"unreadable"}
+    assert latch.latched(0) == {StopReason.EMERGENCY}

@@ -6,8 +6,8 @@ and removed when it is cleared. A gateway that starts with the file present star
 emergency stop held (restored as a request that has ended: only the clear ends it). Under
 systemd the file is ``$STATE_DIRECTORY/emergency.json`` (the unit's ``StateDirectory=``) unless
 ``[emergency] state_file`` names another; elsewhere only where that key names one. A file that
-cannot be read or does not say what it holds counts as held: the safe reading of a damaged
-record of an emergency.
+cannot be read (a FIFO, a directory, too large: refused without blocking) or does not say what
+it holds counts as held: the safe reading of a damaged record of an emergency.
 """
 
 from __future__ import annotations
@@ -18,8 +18,10 @@ from pathlib import Path
 
 import structlog
 
+from vigateway.errors import ConfigError
 from vigateway.safety.emergency import EmergencyLatch
 from vigateway.safety.supervisor import StopReason
+from vigateway.small_files import read_small_file
 
 _MAX_BYTES = 4096
 
@@ -39,11 +41,9 @@ def restore(latch: EmergencyLatch, path: Path | None) -> frozenset[str]:
     if path is None or not path.exists():
         return frozenset()
     try:
-        with path.open("rb") as f:
-            text = f.read(_MAX_BYTES + 1)
-        held = json.loads(text)["held"] if len(text) <= _MAX_BYTES else None
+        held = json.loads(read_small_file(path, _MAX_BYTES))["held"]  # never blocks on a FIFO
         causes = frozenset(str(StopReason(c)) for c in held) if isinstance(held, list) else None
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ConfigError, ValueError, KeyError, TypeError):
         causes = None
     if causes is None:
         causes = frozenset({"unreadable"})
