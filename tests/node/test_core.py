@@ -15,7 +15,7 @@ import can
 import pytest
 
 from tests.node.harness import BASE
-from tests.node.monitor import SafetyMonitor
+from tests.node.monitor import monitor_for
 from vigateway.bus import ManagedBus
 from vigateway.config import parse_config
 from vigateway.messages import (
@@ -42,13 +42,13 @@ CYCLE_MS = 20
 class CoreRig:
     """The core, the vehicle and the monitor, stepped one TX cycle at a time."""
 
-    def __init__(self, node: str = "", extra: str = "") -> None:
-        self.config = parse_config(BASE.replace("[node]\n", f"[node]\n{node}") + extra)
+    def __init__(self, node: str = "", extra: str = "", base: str = BASE) -> None:
+        self.config = parse_config(base.replace("[node]\n", f"[node]\n{node}") + extra)
         self.now = 10_000 * MS
         self.sent: list[can.Message] = []
         platform = build_platform(self.config, self.sent.append)
         assert isinstance(platform, DbcPlatform)
-        self.monitor = SafetyMonitor(None, self.config, platform.mapping.dbc_path)
+        self.monitor = monitor_for(None, self.config, platform.mapping.dbc_path)
         channel = f"core-{uuid.uuid4().hex}"
         self.bus = ManagedBus(lambda: can.Bus(interface="virtual", channel=channel))
         self.gateway = Gateway(self.config, self.bus, platform, clock=lambda: self.now)
