@@ -16,6 +16,7 @@ import cantools
 from cantools.database.can import Message, Signal
 
 from vigateway.platforms.integrity import CHECKSUMS, ChecksumKind
+from vigateway.platforms.mapping.encoding import EncodePlan
 from vigateway.platforms.mapping.schema import (
     MessageSpec,
     PlatformSpec,
@@ -234,6 +235,25 @@ class MessageCodec:
             b.signal.name: abs(b.signal.scale) / 2 + 1e-9 for b in bindings if not b.signal.is_float
         }
         self.targets = frozenset(b.target for b in bindings)
+        muxes = {s.multiplexer_signal for s in self._active if s.multiplexer_signal}
+        self._plan = (
+            None
+            if muxes & set(self._engaged_constants)
+            else EncodePlan.compile(message, self._active, {m: self._base[m] for m in muxes})
+        )
+        self._hold = self._plan is not None and self._holdable(counter)
+        """Whether the payload is held: the same values give the same bytes but for the counter
+        and the checksum, written into plain unsigned fields of their own."""
+        self._held: tuple[tuple[object, ...], int] | None = None
+        self._checksum_field = (1 << self._checksum_width) - 1
+
+    def _holdable(self, counter: Signal | None) -> bool:
+        if any(sig.is_float for sig in self._active):
+            return False  # -0.0 == 0.0, but their bits differ: no key of values would do
+        plain = [counter] if counter is not None else []
+        if self.checksum_signal is not None:
+            plain.append(self.message.get_signal_by_name(self.checksum_signal))
+        return all(sig.scale == 1 and sig.offset == 0 and not sig.is_signed for sig in plain)
 
     def _active_signals(self) -> list[Signal]:
         """The signals to encode: all, or those of the multiplexer values fixed by constants."""
@@ -263,14 +283,18 @@ class MessageCodec:
         """Encode field values (clamped to each signal's range) with integrity fields.
 
         Raises :class:`EncodeMismatchError` when the bytes do not decode back to the values.
+        Where the payload is held (zero-order hold: the same safe command, cycle after cycle),
+        the bytes of the last values are reused, checked when they were made; only the counter
+        and the checksum are written again.
         """
         physical = dict(self._base if enable else self._base_disengaged)
         if enable:
             physical.update(self._engaged_constants)
         if self.enable_signal:
             physical[self.enable_signal] = 1.0 if enable else 0.0
+        count = counter % (1 << self.counter_bits) if self.counter_signal else 0
         if self.counter_signal:
-            physical[self.counter_signal] = float(counter % (1 << self.counter_bits))
+            physical[self.counter_signal] = 0.0 if self._hold else float(count)
         for b in self.bindings:
             value = values.get(b.target)
             p = None if value is None else self._physical(b, value)
@@ -278,6 +302,8 @@ class MessageCodec:
                 physical[b.signal.name] = p
         if self.checksum_signal:
             physical[self.checksum_signal] = 0.0
+        if self._hold:
+            return self._held_encode(physical, enable, count)
         data = self._encode(physical)
         if self.checksum_signal and self.checksum_kind is not ChecksumKind.NONE:
             value = self.checksum(data)
@@ -291,6 +317,24 @@ class MessageCodec:
                         frame[pos // 8] |= 1 << (pos % 8)
                 data = bytes(frame)
         self._verify(data, physical)
+        return data
+
+    def _held_encode(self, physical: dict[str, float], enable: bool, count: int) -> bytes:
+        """The held payload of ``physical`` (made and checked if new), counter and checksum."""
+        assert self._plan is not None  # noqa: S101 (held only with a plan)
+        key = (enable, *physical.values())
+        if self._held is None or self._held[0] != key:
+            data = self._encode(physical)
+            self._verify(data, physical)
+            self._held = (key, int.from_bytes(data, "little"))
+        frame = self._held[1]
+        if self.counter_signal:
+            frame |= self._plan.place(self.counter_signal, count)
+        data = frame.to_bytes(self.length, "little")
+        if self.checksum_signal and self.checksum_kind is not ChecksumKind.NONE:
+            value = CHECKSUMS[self.checksum_kind](data) & self._checksum_field  # bits are 0
+            frame |= self._plan.place(self.checksum_signal, value)
+            data = frame.to_bytes(self.length, "little")
         return data
 
     def _physical(self, b: Binding, value: float | None) -> float | None:
@@ -309,8 +353,10 @@ class MessageCodec:
 
     def _encode(self, physical: dict[str, float]) -> bytes:
         try:
+            if self._plan is not None:
+                return self._plan.encode(physical)
             return bytes(self.message.encode(physical, scaling=True, strict=True))
-        except (cantools.database.EncodeError, ValueError, KeyError) as err:
+        except (cantools.database.EncodeError, ValueError, KeyError, OverflowError) as err:
             msg = f"{self.name}: {err}"
             raise EncodeMismatchError(msg) from err
 
