@@ -114,6 +114,9 @@ def control_fields(command: ControlCommand, wheelbase_m: float) -> tuple[str, di
             assert_never(command)
 
 
+_STATE_FIELDS = ("gear", "blinker", "headlight", "wiper", "mode")
+
+
 @dataclass
 class _Rx:
     codec: MessageCodec
@@ -157,6 +160,10 @@ class DbcPlatform(PlatformInterface):
         self._dbw = DbwStateMachine(mapping.platform.dbw_debounce)
         self._counts: Counter[str] = Counter()
         self._tx_counters = {c.name: RollingCounter(c.counter_bits or 8) for c in mapping.tx}
+        self._by_kind: dict[str | None, list[MessageCodec]] = {}
+        self._state_codes = {name: mapping.tx_codes(name) for name in _STATE_FIELDS}
+        for c in mapping.tx:
+            self._by_kind.setdefault(c.spec.command, []).append(c)
         self._allowlist = frozenset((c.frame_id, c.is_extended) for c in mapping.tx)
         self._rx = {
             (c.frame_id, c.is_extended): _Rx(
@@ -286,7 +293,7 @@ class DbcPlatform(PlatformInterface):
     # --- sending -------------------------------------------------------------------------------
 
     def _codecs(self, kind: str) -> list[MessageCodec]:
-        return [c for c in self.mapping.tx if c.spec.command == kind]
+        return self._by_kind.get(kind, [])
 
     def send_control_command(self, command: ControlCommand) -> PlatformStatus:
         """Send a control command, with the heartbeat messages of the mapping."""
@@ -309,9 +316,9 @@ class DbcPlatform(PlatformInterface):
             self._dbw.state_cmd_sent()
             return PlatformStatus.UNSUPPORTED
         values: dict[str, float] = {}
-        for name in ("gear", "blinker", "headlight", "wiper", "mode"):
+        for name in _STATE_FIELDS:
             value = int(getattr(command, name))
-            if value == 0 and 0 not in self.mapping.tx_codes(name):
+            if value == 0 and 0 not in self._state_codes[name]:
                 reported = self._fields.get(f"state.{name}")
                 if reported is None or name == "mode":
                     continue
