@@ -277,8 +277,7 @@ class Gateway:
     # --- the end -------------------------------------------------------------------------------
 
     async def _watchdog(self, shutdown: asyncio.Event) -> None:
-        node = self.config.node
-        await self.watchdog.run(shutdown, node.summary_interval_s, node.cycle_time_ms / 2000)
+        await self.watchdog.run(shutdown, self.config.node.summary_interval_s)
         await self._orderly_stop()
 
     async def _last_resort(self, err: BaseException) -> None:

@@ -1,16 +1,18 @@
 """The watchdog: the supervisor's inputs each tick, the phase's news, and systemd's watchdog.
 
 Ticks come from three places: the TX cycle (before each frame), the timer at each command's
-expiry, and this loop at half a cycle (the frequent wake also keeps the TX cycle's timing tight,
-measured). A change of phase is logged, published and put in systemd's status line; the first
-stop frame goes out at once. systemd's watchdog is pinged by the TX cycle running (a critical
-fault is the gateway's own to handle, with the safe stop and the bus reopen); READY once the
-vehicle's first report arrived.
+expiry, and this loop every ``HOUSEKEEPING_S`` (READY, the status, the summaries; a tick between
+the frames of a slow cycle). Every wake of the loop costs the vehicle PC's CPU, so this one is
+not frequent: the cycle's own tick finds a change within a cycle. A change of phase is logged,
+published and put in systemd's status line; the first stop frame goes out at once. systemd's
+watchdog is pinged by the TX cycle running (a critical fault is the gateway's own to handle,
+with the safe stop and the bus reopen); READY once the vehicle's first report arrived.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import Callable
 
 import structlog
@@ -23,6 +25,8 @@ from vigateway.platforms.interface import PlatformInterface
 from vigateway.safety.supervisor import Motion, Phase, StopReason, Supervisor
 
 _STATUS_EVERY_NS = 1_000_000_000
+HOUSEKEEPING_S = 0.05
+"""How often the loop below wakes."""
 
 
 class Watchdog:
@@ -109,7 +113,7 @@ class Watchdog:
             self.notify.watchdog()
 
     async def run(
-        self, shutdown: asyncio.Event, summary_interval_s: float, period_s: float
+        self, shutdown: asyncio.Event, summary_interval_s: float, period_s: float = HOUSEKEEPING_S
     ) -> None:
         """Tick every ``period_s`` until ``shutdown``; READY, status and summaries on the way."""
         summary_ns = round(summary_interval_s * 1e9)
@@ -127,4 +131,5 @@ class Watchdog:
             if now_ns - last_summary >= summary_ns:
                 self.reporter.summary(now_ns - last_summary)
                 last_summary = now_ns
-            await asyncio.sleep(period_s)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(shutdown.wait(), period_s)
