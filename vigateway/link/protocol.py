@@ -150,12 +150,16 @@ def decode(data: bytes) -> Inbound:
 
 
 def _unique_pairs(pairs: list[tuple[str, object]]) -> dict[str, object]:
-    keys = [k for k, _ in pairs]
-    if len(set(keys)) != len(keys):
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        keys = [k for k, _ in pairs]
         twice = sorted({k for k in keys if keys.count(k) > 1})
         msg = f"a key given twice: {', '.join(twice)}"
         raise RefusalError("malformed", msg)
-    return dict(pairs)
+    return out
+
+
+_pairs_decoder = json.JSONDecoder(object_pairs_hook=_unique_pairs)
 
 
 def _no_duplicate_keys(data: bytes) -> None:
@@ -164,7 +168,7 @@ def _no_duplicate_keys(data: bytes) -> None:
     Which of the two a reader takes is not defined, so neither is the sender's intent.
     """
     try:
-        json.loads(data, object_pairs_hook=_unique_pairs)
+        _pairs_decoder.decode(data.decode())  # msgspec read it: it is UTF-8
     except RecursionError as err:
         raise RefusalError("malformed", "nested too deeply") from err
 
