@@ -2,8 +2,8 @@
 
 1. link -> CAN latency: from a command datagram leaving the client to its frame on the bus,
    p50/p99/p99.9, beside a bare forwarder (UDP datagram -> ``bus.send``) on the same path;
-2. TX cycle timing at 100 Hz: lateness against the absolute deadline and CPU, beside a naive
-   loop that sleeps one period per cycle;
+2. TX cycle timing at 100 Hz: lateness against the absolute deadline and CPU (share of a core,
+   and CPU time a cycle), beside a naive loop that sleeps one period per cycle;
 3. watchdog: in every trial, the first stop frame is on the bus within command_timeout + one
    cycle of the last command;
 4. peak RSS of ``vigateway run --config configs/sim.toml``.
@@ -328,9 +328,15 @@ async def main_async(*, quick: bool) -> None:
     print(f"\n2. TX cycle at 100 Hz, {seconds:.0f} s (lateness against the absolute deadline)")
     naive, drift, naive_cpu = await tx_timing_naive(seconds)
     late, cpu = await tx_timing_gateway(seconds)
-    print(row("naive sleep: per-cycle lateness", naive) + f"  cpu {naive_cpu * 100:.1f}%")
+    period_us = 10_000  # 100 Hz
+    naive_row = row("naive sleep: per-cycle lateness", naive)
+    print(f"{naive_row}  cpu {naive_cpu * 100:.1f}%, {naive_cpu * period_us:.0f} us a cycle")
     print(row("naive sleep: drift from schedule", drift))
-    print(row("vigateway TX: lateness vs deadline", late) + f"  cpu {cpu * 100:.1f}% (process)")
+    gateway_row = row("vigateway TX: lateness vs deadline", late)
+    print(f"{gateway_row}  cpu {cpu * 100:.1f}%, {cpu * period_us:.0f} us a cycle (process)")
+    ratio = pct(late, 0.99) / pct(naive, 0.99)
+    print(f"   ratio p99 lateness gateway / naive per cycle: {ratio:.2f}x")
+    print(f"   ratio cpu gateway / naive: {cpu / naive_cpu:.2f}x")
     trials = 20 if quick else 100
     print(f"\n3. watchdog, {trials} trials (last command -> first stop frame; limit 220 ms)")
     stops = await watchdog_trials(trials)
