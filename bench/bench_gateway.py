@@ -9,6 +9,11 @@
 4. peak RSS of ``vigateway run --config configs/sim.toml``.
 
     python bench/bench_gateway.py [--quick]
+    python -m tests.kernel.vm --run .venv/bin/python bench/bench_gateway.py --socketcan --quick
+
+With ``--socketcan`` figures 1 and 2 run on a ``vcan`` interface of the kernel (made for the run:
+root and the ``vcan`` module, or the kernel tier's VM), the floors on the same interface; under
+emulation only the ratios mean anything.
 """
 
 from __future__ import annotations
@@ -31,6 +36,9 @@ import can
 import cantools
 import msgspec
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tests.kernel.rig import unavailable, vcan  # the kernel tier's machinery, from the source
 from vigateway.bus import BusSettings
 from vigateway.config import parse_config
 from vigateway.link.client import GatewayClient
@@ -61,6 +69,20 @@ tx_on_command = {prompt}
 command_timeout_ms = 200
 resume_cycles = 5
 """
+
+
+BUS: dict[str, str] = {"interface": "virtual"}
+"""The bus kind of figures 1 and 2 (``--socketcan``: ``socketcan`` and the run's interface)."""
+
+
+def open_bus(channel: str) -> can.BusABC:
+    """A bus of the run's kind: on the virtual bus, ``channel``; on SocketCAN, the interface."""
+    return can.Bus(**{"channel": channel, **BUS})
+
+
+def channel_of(name: str) -> str:
+    """A fresh virtual channel, or the run's one interface."""
+    return BUS.get("channel", f"{name}-{uuid.uuid4().hex}")
 
 
 def pct(values: list[float], q: float) -> float:
@@ -103,7 +125,7 @@ async def _gateway_alone(cycle_ms: int, *, prompt: bool) -> AsyncIterator[System
         CONFIG.format(cycle=cycle_ms, prompt=str(prompt).lower()) + "startup_timeout_ms = 600000\n"
     )
     config = dataclasses.replace(config, link=msgspec.structs.replace(config.link, udp_port=0))
-    settings = BusSettings(interface="virtual", channel=f"alone-{uuid.uuid4().hex}")
+    settings = BusSettings(interface=BUS["interface"], channel=channel_of("alone"))
     async with open_system(config, bus=settings) as system:
         yield system
 
@@ -115,7 +137,7 @@ async def latency_gateway(n: int, rate_hz: float) -> list[float]:
 
 
 async def _latency(gateway: Gateway, channel: str, n: int, rate_hz: float) -> list[float]:
-    listener_bus = can.Bus(interface="virtual", channel=channel)
+    listener_bus = open_bus(channel)
     arrivals = Arrivals()
     notifier = can.Notifier(listener_bus, [arrivals])
     host, port = gateway.link.udp_address or ("", 0)
@@ -140,9 +162,9 @@ async def _latency(gateway: Gateway, channel: str, n: int, rate_hz: float) -> li
 
 async def latency_floor(n: int, rate_hz: float) -> list[float]:
     """A bare forwarder: datagram -> can.Message -> bus.send, on the same loop and bus kind."""
-    channel = f"floor-{uuid.uuid4().hex}"
-    bus = can.Bus(interface="virtual", channel=channel)
-    listener_bus = can.Bus(interface="virtual", channel=channel)
+    channel = channel_of("floor")
+    bus = open_bus(channel)
+    listener_bus = open_bus(channel)
     arrivals = Arrivals()
     notifier = can.Notifier(listener_bus, [arrivals])
 
@@ -187,7 +209,7 @@ async def tx_timing_gateway(seconds: float) -> tuple[list[float], float]:
     """The gateway alone, cycling at 100 Hz."""
     async with _gateway_alone(10, prompt=False) as system:
         gateway = system.gateway
-        sink = can.Bus(interface="virtual", channel=system.settings.channel)
+        sink = open_bus(system.settings.channel)
         try:
             await asyncio.sleep(0.5)
             gateway.tx_lateness_ns.clear()
@@ -210,9 +232,9 @@ async def tx_timing_naive(seconds: float) -> tuple[list[float], list[float], flo
     Returns the lateness of each wake against one period after the previous wake, the drift
     against the absolute schedule ``start + i * period``, and the CPU share.
     """
-    channel = f"naive-{uuid.uuid4().hex}"
-    bus = can.Bus(interface="virtual", channel=channel)
-    sink = can.Bus(interface="virtual", channel=channel)
+    channel = channel_of("naive")
+    bus = open_bus(channel)
+    sink = open_bus(channel)
     frame = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))
     period = 0.01
     loop = asyncio.get_running_loop()
@@ -317,7 +339,7 @@ def row(name: str, values: list[float], unit: str = "us") -> str:
 async def main_async(*, quick: bool) -> None:
     """Run and print every figure."""
     n = 300 if quick else 1000
-    print(f"python {sys.version.split()[0]}, {os.cpu_count()} cores")
+    print(f"python {sys.version.split()[0]}, {os.cpu_count()} cores, figures 1-2 on {BUS}")
     print("\n1. link -> CAN latency (command datagram sent -> its frame on the bus)")
     floor = await latency_floor(n, 100)
     gw = await latency_gateway(n, 100)
@@ -350,8 +372,17 @@ def main() -> None:
     """Parse the options and run."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer samples, shorter runs")
+    parser.add_argument("--socketcan", action="store_true", help="figures 1-2 on a vcan interface")
     args = parser.parse_args()
-    asyncio.run(main_async(quick=args.quick))
+    if not args.socketcan:
+        asyncio.run(main_async(quick=args.quick))
+        return
+    why = unavailable()
+    if why is not None:
+        sys.exit(f"error: no vcan interface here ({why}): python -m tests.kernel.vm --run ...")
+    with vcan() as name:
+        BUS.update(interface="socketcan", channel=name)
+        asyncio.run(main_async(quick=args.quick))
 
 
 if __name__ == "__main__":
