@@ -12,8 +12,10 @@
     python -m tests.kernel.vm --run .venv/bin/python bench/bench_gateway.py --socketcan --quick
 
 With ``--socketcan`` figures 1 and 2 run on a ``vcan`` interface of the kernel (made for the run:
-root and the ``vcan`` module, or the kernel tier's VM), the floors on the same interface; under
-emulation only the ratios mean anything.
+root and the ``vcan`` module, or the kernel tier's VM), the floors on the same interface, and
+figures 3 and 4 are left out. In the VM (``VIGATEWAY_KERNEL_SLOW``, software emulation) every
+period and timeout is that many times longer (100 Hz becomes 5 Hz), and only the ratios mean
+anything.
 """
 
 from __future__ import annotations
@@ -66,11 +68,13 @@ features = ["gear"]
 cycle_time_ms = {cycle}
 tx_on_command = {prompt}
 [watchdog]
-command_timeout_ms = 200
+command_timeout_ms = {timeout}
 resume_cycles = 5
 """
 
 
+SLOW = float(os.environ.get("VIGATEWAY_KERNEL_SLOW", "1"))
+"""Under the kernel tier's emulation every period and deadline is this many times longer."""
 BUS: dict[str, str] = {"interface": "virtual"}
 """The bus kind of figures 1 and 2 (``--socketcan``: ``socketcan`` and the run's interface)."""
 
@@ -119,10 +123,11 @@ def command(speed: float) -> AckermannControlCommand:
 
 
 @contextlib.asynccontextmanager
-async def _gateway_alone(cycle_ms: int, *, prompt: bool) -> AsyncIterator[System]:
+async def _gateway_alone(cycle_ms: float, *, prompt: bool) -> AsyncIterator[System]:
     """The gateway with no vehicle in the process (reports never come: no startup timeout)."""
     config = parse_config(
-        CONFIG.format(cycle=cycle_ms, prompt=str(prompt).lower()) + "startup_timeout_ms = 600000\n"
+        CONFIG.format(cycle=cycle_ms * SLOW, prompt=str(prompt).lower(), timeout=200 * SLOW)
+        + "startup_timeout_ms = 600000\n"
     )
     config = dataclasses.replace(config, link=msgspec.structs.replace(config.link, udp_port=0))
     settings = BusSettings(interface=BUS["interface"], channel=channel_of("alone"))
@@ -145,7 +150,7 @@ async def _latency(gateway: Gateway, channel: str, n: int, rate_hz: float) -> li
     client.engage()  # no vehicle answers: the handshake rests in ENABLE_SENT, which sends
     for _ in range(50):
         client.send(command(1.0))
-        await asyncio.sleep(0.02)
+        await asyncio.sleep(0.02 * SLOW)
     sent: dict[int, int] = {}
     for i in range(n):
         key = 100 + (i % 1500)  # distinct SpeedCmd values, 2.0 .. 32.0 m/s
@@ -236,7 +241,7 @@ async def tx_timing_naive(seconds: float) -> tuple[list[float], list[float], flo
     bus = open_bus(channel)
     sink = open_bus(channel)
     frame = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(8))
-    period = 0.01
+    period = 0.01 * SLOW
     loop = asyncio.get_running_loop()
     start = previous = loop.time()
     lateness, drift = [], []
@@ -264,7 +269,7 @@ async def watchdog_trials(trials: int) -> list[float]:
     A frame is a stop frame when the gateway sends it while stopping (the sender is wrapped to
     note the phase at each control frame).
     """
-    config = parse_config(CONFIG.format(cycle=20, prompt="true"))
+    config = parse_config(CONFIG.format(cycle=20, prompt="true", timeout=200))
     holder: dict[str, Gateway] = {}
     frames: list[tuple[int, Phase]] = []
 
@@ -341,16 +346,18 @@ async def main_async(*, quick: bool) -> None:
     n = 300 if quick else 1000
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} cores, figures 1-2 on {BUS}")
     print("\n1. link -> CAN latency (command datagram sent -> its frame on the bus)")
-    floor = await latency_floor(n, 100)
-    gw = await latency_gateway(n, 100)
+    floor = await latency_floor(n, 100 / SLOW)
+    gw = await latency_gateway(n, 100 / SLOW)
     print(row("bare UDP -> bus.send forwarder", floor))
     print(row("vigateway, gateway alone", gw))
     print(f"   ratio p99 gateway / floor: {pct(gw, 0.99) / pct(floor, 0.99):.1f}x")
     seconds = 3.0 if quick else 10.0
-    print(f"\n2. TX cycle at 100 Hz, {seconds:.0f} s (lateness against the absolute deadline)")
+    seconds *= SLOW
+    hz = 100 / SLOW
+    print(f"\n2. TX cycle at {hz:g} Hz, {seconds:.0f} s (lateness against the absolute deadline)")
     naive, drift, naive_cpu = await tx_timing_naive(seconds)
     late, cpu = await tx_timing_gateway(seconds)
-    period_us = 10_000  # 100 Hz
+    period_us = 10_000 * SLOW
     naive_row = row("naive sleep: per-cycle lateness", naive)
     print(f"{naive_row}  cpu {naive_cpu * 100:.1f}%, {naive_cpu * period_us:.0f} us a cycle")
     print(row("naive sleep: drift from schedule", drift))
@@ -359,6 +366,8 @@ async def main_async(*, quick: bool) -> None:
     ratio = pct(late, 0.99) / pct(naive, 0.99)
     print(f"   ratio p99 lateness gateway / naive per cycle: {ratio:.2f}x")
     print(f"   ratio cpu gateway / naive: {cpu / naive_cpu:.2f}x")
+    if BUS["interface"] != "virtual":
+        return  # the watchdog and the daemon's memory are the virtual bus's figures
     trials = 20 if quick else 100
     print(f"\n3. watchdog, {trials} trials (last command -> first stop frame; limit 220 ms)")
     stops = await watchdog_trials(trials)
