@@ -74,6 +74,11 @@ def test_template_hardening() -> None:
     assert service["IPAddressAllow"] == "localhost"  # INET for the loopback link only
     assert service["User"] == "vigateway"
 
+    # Real-time, low: its deadlines on a loaded PC; children start as ordinary processes.
+    assert service["CPUSchedulingPolicy"] == "fifo"
+    assert 1 <= int(service["CPUSchedulingPriority"]) <= 20
+    assert service["CPUSchedulingResetOnFork"] == "yes"
+
 
 def test_exec_start_is_a_command_line_vigateway_takes() -> None:
     argv = shlex.split(_unit()["Service"]["ExecStart"].replace("%i", "can0"))
