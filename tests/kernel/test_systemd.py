@@ -179,7 +179,9 @@ async def test_the_readme_steps_start_a_ready_sandboxed_gateway(
     assert int(status["CapEff"], 16) == 0  # no capabilities
     assert status["NoNewPrivs"].strip() == "1"
     assert status["Seccomp"].strip() == "2"  # the system-call filter
-    assert os.sched_getscheduler(_main_pid()) == os.SCHED_FIFO  # real-time, as the unit asks
+    policy = os.sched_getscheduler(_main_pid())  # real-time, as the unit asks; children not
+    assert policy & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
+    assert policy & os.SCHED_RESET_ON_FORK
     assert os.sched_getparam(_main_pid()).sched_priority == 10
     assert Path("/run/vigateway/vcan0").is_dir()  # the runtime directory
     # ProtectSystem=strict: the gateway's view of / is read-only.
