@@ -31,13 +31,13 @@ def test_the_timer_fires_at_its_time_once_and_not_before() -> None:
         assert _readable(timer, 5.0)
         timer.clear()
         assert not _readable(timer)  # once: read, it is quiet again
-        timer.arm(time.monotonic() + 0.01)
+        timer.arm(time.monotonic() + 3600)
+        timer.arm(time.monotonic() + 0.01)  # a new time replaces the old one
         assert _readable(timer, 5.0)
-        timer.disarm()
+        timer.clear()
+        # A time whose fraction rounds up to a whole second (the kernel takes no 1e9 ns).
+        timer.arm(int(time.monotonic()) + 3600.9999999997)
         assert not _readable(timer)
-        timer.arm(time.monotonic() + 0.005)
-        timer.disarm()  # disarmed before its time: it never fires
-        assert not _readable(timer, 0.05)
     finally:
         timer.close()
 

@@ -41,13 +41,8 @@ class DeadlineTimer:
         self._settime = settime
 
     def arm(self, at_s: float) -> None:
-        """Fire once at ``at_s`` (a time already past fires at once)."""
-        self._settime(self.fd, max(at_s, 1e-9))
-
-    def disarm(self) -> None:
-        """Fire no more; forget a firing not yet read."""
-        self._settime(self.fd, 0.0)
-        self.clear()
+        """Fire once at ``at_s``, replacing any earlier time (a time already past fires at once)."""
+        self._settime(self.fd, max(at_s, 1e-9))  # 0 would disarm it
 
     def clear(self) -> None:
         """Read the firing (the fd is readable until then)."""
@@ -76,10 +71,9 @@ def _libc_settime() -> tuple[Callable[[], int], Callable[[int, float], None]] | 
         return fd
 
     def arm(fd: int, at_s: float) -> None:
-        whole = int(at_s)
-        spec = _Itimerspec(_Timespec(0, 0), _Timespec(whole, round((at_s - whole) * 1e9)))
-        flags = _TFD_TIMER_ABSTIME if at_s > 0 else 0
-        if settime(fd, flags, ctypes.byref(spec), None) != 0:
+        whole, nanoseconds = divmod(round(at_s * 1e9), 1_000_000_000)  # tv_nsec < 1e9
+        spec = _Itimerspec(_Timespec(0, 0), _Timespec(whole, nanoseconds))
+        if settime(fd, _TFD_TIMER_ABSTIME, ctypes.byref(spec), None) != 0:
             raise OSError(ctypes.get_errno(), "timerfd_settime")
 
     return make, arm
@@ -95,7 +89,7 @@ def _os_settime() -> tuple[Callable[[], int], Callable[[int, float], None]] | No
         return int(create(_CLOCK_MONOTONIC, flags=_TFD_NONBLOCK | _TFD_CLOEXEC))
 
     def arm(fd: int, at_s: float) -> None:
-        settime(fd, flags=_TFD_TIMER_ABSTIME if at_s > 0 else 0, initial=at_s)
+        settime(fd, flags=_TFD_TIMER_ABSTIME, initial=at_s)
 
     return make, arm
 
