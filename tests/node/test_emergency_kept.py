@@ -8,7 +8,9 @@ clear, which removes the file. Under systemd the file is in the unit's ``StateDi
 
 from __future__ import annotations
 
+import json
 import os
+import threading
 from pathlib import Path
 
 import pytest
@@ -105,3 +107,15 @@ def test_a_state_file_that_is_not_a_file_holds_the_stop_without_blocking(
     latch = EmergencyLatch(EmergencyConfig(), 0)
     assert restore(latch, state) == {"unreadable"}
     assert latch.latched(0) == {StopReason.EMERGENCY}
+
+
+def test_a_fifo_where_the_temporary_file_goes_never_blocks_the_save(tmp_path: Path) -> None:
+    state = tmp_path / "emergency.json"
+    os.mkfifo(tmp_path / ".emergency.json.new")  # no reader: writing into it would block
+    args = (state, frozenset({StopReason.EMERGENCY}))
+    done = threading.Thread(target=save, args=args, daemon=True)
+    done.start()
+    done.join(10)
+    assert not done.is_alive()
+    assert json.loads(state.read_text()) == {"held": ["emergency_request"]}
+    assert not (tmp_path / ".emergency.json.new").exists()

@@ -65,7 +65,10 @@ def save(path: Path | None, held: frozenset[StopReason]) -> None:
             path.unlink(missing_ok=True)
             return
         temporary = path.with_name(f".{path.name}.new")
-        temporary.write_text(json.dumps({"held": sorted(str(c) for c in held)}))
+        temporary.unlink(missing_ok=True)  # made new: never a FIFO or a link left there
+        fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640)
+        with os.fdopen(fd, "w") as out:
+            out.write(json.dumps({"held": sorted(str(c) for c in held)}))
         temporary.replace(path)
     except OSError as err:
         structlog.get_logger("vigateway").error(
