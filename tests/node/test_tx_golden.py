@@ -49,23 +49,20 @@ class RecordingRig(CoreRig):
         super().__init__(base=base)
         self.lines: list[str] = []
         self.n = 0
-
-    def cycle(self, command: Callable[[int], object] | None = None) -> None:
-        self.n += 1
-        original = self.core.tx
+        decide = self.core.tx
 
         def tx(now_ns: int, *, state: bool = True) -> int | None:
-            arrived = original(now_ns, state=state)
-            for frame in self.sent:
+            arrived = decide(now_ns, state=state)
+            for frame in self.sent:  # what this cycle sent (the rig clears it after each)
                 ext = "x" if frame.is_extended_id else ""
                 self.lines.append(f"{self.n} {frame.arbitration_id:03X}{ext}#{frame.data.hex()}")
             return arrived
 
         self.core.tx = tx  # type: ignore[method-assign]
-        try:
-            super().cycle(command)
-        finally:
-            del self.core.tx
+
+    def cycle(self, command: Callable[[int], object] | None = None) -> None:
+        self.n += 1
+        super().cycle(command)
 
 
 def _weaving(now_ns: int) -> AckermannControlCommand:
